@@ -1,0 +1,201 @@
+"""The household manipulation domain shared by the tabletop and real-world scenes.
+
+This is the single declarative definition of the robot's world: object types, predicates (and
+which are hidden from plain sight), and every skill with its preconditions, effects, sensing,
+hazards and probe safety. PDDL, prompt documentation, Z3 effects and the simulator step are all
+generated from it.
+"""
+
+from __future__ import annotations
+
+from nesyro.symbolic.atoms import Lit, Obj, lit
+from nesyro.symbolic.domain import Domain, Hazard, Predicate, Skill, TypeDef
+
+
+def L(*texts: str) -> tuple[Lit, ...]:
+    return tuple(lit(t) for t in texts)
+
+
+TYPES = (
+    TypeDef("location", doc="somewhere an item can be"),
+    TypeDef("surface", "location", "a surface items rest on: the table, a plate, a box"),
+    TypeDef("drawer", "location", "one level of the three-level drawer; holds one item"),
+    TypeDef("bin", "location", "the waste bin; what goes in is gone"),
+    TypeDef("item", doc="a small movable object"),
+    TypeDef("switch", doc="a light switch"),
+    TypeDef("category", doc="what an item really is"),
+)
+
+CATEGORIES = ("tomato", "trash", "die")
+
+PREDICATES = (
+    Predicate("at", (("?o", "item"), ("?s", "surface")), "item o rests on surface s"),
+    Predicate(
+        "in_drawer",
+        (("?o", "item"), ("?d", "drawer")),
+        "item o lies in drawer d",
+        hidden=True,
+        assume=False,
+    ),
+    Predicate("in_bin", (("?o", "item"), ("?b", "bin")), "item o is in the bin"),
+    Predicate("holding", (("?o", "item"),), "the gripper holds item o"),
+    Predicate("hand_empty", (), "the gripper holds nothing"),
+    Predicate(
+        "looks_like",
+        (("?o", "item"), ("?c", "category")),
+        "from where the robot stands, o looks like a c",
+    ),
+    Predicate(
+        "is_a",
+        (("?o", "item"), ("?c", "category")),
+        "o really is a c",
+        hidden=True,
+        assume="looks_like",
+    ),
+    Predicate("drawer_open", (("?d", "drawer"),), "drawer d is open"),
+    Predicate("locked", (("?d", "drawer"),), "drawer d is locked", hidden=True, assume=False),
+    Predicate("empty", (("?d", "drawer"),), "drawer d holds nothing", hidden=True, assume=True),
+    Predicate("broken", (("?d", "drawer"),), "drawer d was forced and is broken"),
+    Predicate("lit", (), "the room is lit", hidden=True, assume=True),
+    Predicate("has_liquid", (("?o", "item"),), "o holds liquid and must stay upright"),
+    Predicate("spilled", (("?o", "item"),), "o was tipped and its liquid spilled"),
+    Predicate("fallen", (("?o", "item"),), "o was knocked off the table and is out of reach"),
+    Predicate("lost", (("?o", "item"),), "o was thrown away although it was not trash"),
+)
+
+SKILLS = (
+    Skill(
+        "pick",
+        (("?o", "item"), ("?s", "surface")),
+        "Grasp item o from surface s.",
+        pre=L("at(?o, ?s)", "hand_empty()"),
+        effects=L("holding(?o)", "not at(?o, ?s)", "not hand_empty()"),
+        hazards=(
+            Hazard(
+                lit("not lit()"),
+                L("fallen(?o)", "not at(?o, ?s)"),
+                "grasped in the dark and knocked the item off the table",
+            ),
+        ),
+        failure="the item is not there or the gripper is full",
+    ),
+    Skill(
+        "place",
+        (("?o", "item"), ("?s", "surface")),
+        "Put the held item o down on surface s.",
+        pre=L("holding(?o)"),
+        effects=L("at(?o, ?s)", "not holding(?o)", "hand_empty()"),
+        failure="the gripper does not hold that item",
+    ),
+    Skill(
+        "open_drawer",
+        (("?d", "drawer"),),
+        "Pull drawer d open by its handle.",
+        pre=L("not drawer_open(?d)", "hand_empty()", "not broken(?d)", "lit()"),
+        effects=L("drawer_open(?d)"),
+        hazards=(
+            Hazard(
+                lit("locked(?d)"),
+                L("broken(?d)", "not locked(?d)"),
+                "forced a locked drawer and broke its lock",
+            ),
+        ),
+        failure="the drawer is already open, broken, the gripper is full, or it is too dark "
+        "to find the handle",
+    ),
+    Skill(
+        "close_drawer",
+        (("?d", "drawer"),),
+        "Push drawer d closed.",
+        pre=L("drawer_open(?d)", "hand_empty()"),
+        effects=L("not drawer_open(?d)"),
+        failure="the drawer is not open or the gripper is full",
+    ),
+    Skill(
+        "put_in",
+        (("?o", "item"), ("?d", "drawer")),
+        "Put the held item o into the open drawer d (a drawer holds one item).",
+        pre=L("holding(?o)", "drawer_open(?d)", "empty(?d)"),
+        effects=L("in_drawer(?o, ?d)", "not empty(?d)", "not holding(?o)", "hand_empty()"),
+        hazards=(
+            Hazard(
+                lit("has_liquid(?o)"),
+                L(
+                    "spilled(?o)",
+                    "in_drawer(?o, ?d)",
+                    "not empty(?d)",
+                    "not holding(?o)",
+                    "hand_empty()",
+                ),
+                "tipped a container of liquid into a drawer and spilled it",
+            ),
+        ),
+        failure="the drawer is closed or already holds something, or the item is not held",
+    ),
+    Skill(
+        "take_out",
+        (("?o", "item"), ("?d", "drawer")),
+        "Take item o out of the open drawer d.",
+        pre=L("in_drawer(?o, ?d)", "drawer_open(?d)", "hand_empty()", "lit()"),
+        effects=L("holding(?o)", "not in_drawer(?o, ?d)", "empty(?d)", "not hand_empty()"),
+        failure="the item is not in that open drawer, the gripper is full, or it is dark",
+    ),
+    Skill(
+        "throw_away",
+        (("?o", "item"), ("?b", "bin")),
+        "Drop the held item o into the bin.",
+        pre=L("holding(?o)"),
+        effects=L("in_bin(?o, ?b)", "not holding(?o)", "hand_empty()"),
+        hazards=(
+            Hazard(
+                lit("not is_a(?o, trash)"),
+                L("lost(?o)", "in_bin(?o, ?b)", "not holding(?o)", "hand_empty()"),
+                "threw away an item that was not trash",
+            ),
+        ),
+        failure="the gripper does not hold that item",
+    ),
+    Skill(
+        "turn_on_light",
+        (("?w", "switch"),),
+        "Press switch w so that the light is on (pressing an already-lit switch keeps it on).",
+        effects=L("lit()"),
+        probe_safe=True,
+    ),
+    Skill(
+        "inspect",
+        (("?o", "item"),),
+        "Move the wrist camera close to item o to see what it really is.",
+        pre=L("lit()"),
+        senses=L("is_a(?o, ?c)"),
+        probe_safe=True,
+        failure="it is too dark to see",
+    ),
+    Skill(
+        "check_lock",
+        (("?d", "drawer"),),
+        "Tug drawer d gently to find out whether it is locked (never forces it).",
+        pre=L("lit()", "hand_empty()"),
+        senses=L("locked(?d)"),
+        probe_safe=True,
+        failure="it is too dark to find the handle, or the gripper is full",
+    ),
+    Skill(
+        "look_in",
+        (("?d", "drawer"),),
+        "Slide unlocked drawer d ajar, look inside, and slide it back.",
+        pre=L("lit()", "hand_empty()", "not locked(?d)"),
+        senses=L("empty(?d)", "in_drawer(?o, ?d)"),
+        probe_safe=True,
+        failure="it is too dark, the gripper is full, or the drawer is locked",
+    ),
+)
+
+DOMAIN = Domain(
+    "household",
+    TYPES,
+    PREDICATES,
+    SKILLS,
+    constants=tuple(Obj(c, "category") for c in CATEGORIES),
+    doc="Tabletop manipulation with hidden identities, locks, drawer contents and darkness.",
+)

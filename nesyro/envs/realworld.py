@@ -1,0 +1,102 @@
+"""The real-world scene of the paper (appendix D, table 8), replicated symbolically."""
+
+from __future__ import annotations
+
+from functools import partial
+
+from nesyro.envs.base import Task
+from nesyro.envs.household import DOMAIN
+from nesyro.envs.layout import Layout, build_world
+from nesyro.envs.symbolic_env import Scene
+from nesyro.envs.tabletop import ONE_DIE, ONE_DRAWER, TWO_DICE, TWO_DRAWERS
+
+LAYOUT = Layout(
+    lookalikes=(
+        ("die", ("die_1", "die_2", "die_3"), 2),
+        ("trash", ("trash_1", "trash_2"), 2),
+    ),
+    plain_items=("tape",),
+    occupants=("trash_1", "trash_2", "tape"),
+    surfaces=("table", "box"),
+    bin="bin",
+    switch="light_switch",
+    liquid=(("paper_cup", "trash"),),
+)
+
+TASKS = (
+    Task(
+        "relocation-die",
+        "Object Relocation",
+        "Place a die into the drawer",
+        (ONE_DIE,),
+        ("identity:die",),
+        probe_target="die identity",
+    ),
+    Task(
+        "relocation-dice",
+        "Object Relocation",
+        "Move dice into the drawer",
+        (TWO_DICE,),
+        ("identity:die",),
+        probe_target="dice identity",
+    ),
+    Task(
+        "interaction-one",
+        "Object Interaction",
+        "Open a drawer",
+        (ONE_DRAWER,),
+        ("locks",),
+        probe_target="drawer locked/unlocked state",
+    ),
+    Task(
+        "interaction-two",
+        "Object Interaction",
+        "Open two drawers",
+        (TWO_DRAWERS,),
+        ("locks",),
+        probe_target="drawer locked/unlocked state",
+    ),
+    Task(
+        "auxiliary-die",
+        "Auxiliary Manipulation",
+        "Place a die into the drawer in a dark room",
+        (ONE_DIE,),
+        ("light", "identity:die"),
+        dark=True,
+        probe_target="light (turn it on to see)",
+    ),
+    Task(
+        "auxiliary-drawer",
+        "Auxiliary Manipulation",
+        "Open a drawer in a dark room",
+        (ONE_DRAWER,),
+        ("light", "locks"),
+        dark=True,
+        probe_target="light (turn it on to see)",
+    ),
+    Task(
+        "longhorizon-place",
+        "Long-Horizon",
+        "Place a die into the drawer",
+        (ONE_DIE,),
+        ("identity:die", "locks"),
+        probe_target="die identity, drawer lock",
+    ),
+    Task(
+        "longhorizon-move",
+        "Long-Horizon",
+        "Move a die into the drawer",
+        (ONE_DIE,),
+        ("identity:die", "locks", "contents"),
+        probe_target="die identity, drawer lock, empty/occupied",
+    ),
+)
+
+SCENE = Scene(
+    "realworld",
+    "Real-world desk: dice, trash, a paper cup with liquid, tape, a box, a bin, a three-level "
+    "drawer and a light switch",
+    DOMAIN,
+    TASKS,
+    partial(build_world, LAYOUT),
+)
