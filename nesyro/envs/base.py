@@ -13,7 +13,7 @@ from enum import Enum
 from typing import Any, Protocol, runtime_checkable
 
 from nesyro.symbolic.atoms import Atom, Obj
-from nesyro.symbolic.belief import Observation
+from nesyro.symbolic.belief import Belief, Observation
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain
 from nesyro.symbolic.goals import Subgoal
@@ -84,3 +84,18 @@ class Environment(Protocol):
 
     @property
     def irreversible_actions(self) -> int: ...
+
+    # What the metrics and the conformance checker read; agents must not.
+    @property
+    def state(self) -> frozenset[Atom]: ...
+
+    @property
+    def current_task(self) -> Task: ...
+
+    @property
+    def essentials(self) -> tuple[EssentialObs, ...]: ...
+
+    @property
+    def hidden(self) -> tuple[EssentialObs, ...]: ...
+
+    def full_knowledge(self) -> Belief: ...

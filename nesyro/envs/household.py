@@ -96,8 +96,8 @@ SKILLS = (
         hazards=(
             Hazard(
                 lit("locked(?d)"),
-                L("broken(?d)", "not locked(?d)"),
-                "forced a locked drawer and broke its lock",
+                L("broken(?d)"),
+                "forced a locked drawer and broke it",
             ),
         ),
         failure="the drawer is already open, broken, the gripper is full, or it is too dark "

@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
+import keyword
 from dataclasses import dataclass
+
+
+def format_arg(name: str) -> str:
+    """An argument as Python source: bare when it is an identifier, quoted otherwise."""
+    if name.isidentifier() and not keyword.iskeyword(name):
+        return name
+    return repr(name)
 
 
 @dataclass(frozen=True)
@@ -13,11 +21,12 @@ class SkillCall:
     args: tuple[str, ...] = ()
     line: int | None = None
 
-    def __str__(self) -> str:
-        return f"{self.skill}({', '.join(self.args)})"
-
     def to_code(self) -> str:
-        return str(self)
+        """Render as a call the policy parser reads back unchanged."""
+        return f"{self.skill}({', '.join(format_arg(a) for a in self.args)})"
+
+    def __str__(self) -> str:
+        return self.to_code()
 
     @classmethod
     def from_plan_step(cls, step: tuple[str, ...]) -> SkillCall:

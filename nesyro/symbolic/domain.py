@@ -22,11 +22,19 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import product
 
-from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj, check_name
+from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
+from nesyro.symbolic.atoms import check_name as _check_name
 
 
 class DomainError(ValueError):
     """A malformed domain definition; the message names the element at fault."""
+
+
+def check_name(name: str, what: str) -> str:
+    try:
+        return _check_name(name, what)
+    except ValueError as e:
+        raise DomainError(str(e)) from None
 
 
 @dataclass(frozen=True)

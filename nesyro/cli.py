@@ -1,0 +1,176 @@
+"""The ``nesyro`` command line.
+
+Results go to stdout (rich tables, or JSON with ``--json``); errors go to stderr as one line
+with exit code 2, never as a traceback.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from nesyro.envs.base import TASK_TYPES, Level
+from nesyro.envs.registry import make, names
+from nesyro.symbolic.belief import Belief
+from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.planner import FastDownward, PlannerUnavailable
+from nesyro.symbolic.render import view
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="Reliable code-as-policies: verified, validated robot policy code (NeSyRo).",
+)
+out = Console()
+err = Console(stderr=True, soft_wrap=True)
+
+
+class UsageError(Exception):
+    """A user-facing problem: printed as one line, exit code 2."""
+
+
+def _fail(message: str) -> None:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(2)
+
+
+@app.command("envs")
+def envs_cmd(
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+) -> None:
+    """List environments, their tasks by task type, and the observability levels."""
+    data = []
+    for name in names():
+        env = make(name)
+        data.append(
+            {
+                "env": name,
+                "description": getattr(getattr(env, "scene", None), "description", ""),
+                "tasks": [
+                    {
+                        "id": t.id,
+                        "type": t.type,
+                        "instruction": t.instruction,
+                        "probe_target": t.probe_target,
+                    }
+                    for t in env.tasks()
+                ],
+            }
+        )
+    levels = [lv.value for lv in Level]
+    if as_json:
+        print(json.dumps({"environments": data, "levels": levels}, indent=2))
+        return
+    for env_data in data:
+        table = Table(title=f"{env_data['env']} — {env_data['description']}", title_justify="left")
+        for col in ("task type", "id", "instruction", "probe target"):
+            table.add_column(col)
+        order = {t: i for i, t in enumerate(TASK_TYPES)}
+        for t in sorted(env_data["tasks"], key=lambda t: order.get(t["type"], 99)):
+            table.add_row(t["type"], t["id"], t["instruction"], t["probe_target"])
+        out.print(table)
+    out.print(f"observability levels: {', '.join(levels)}")
+
+
+def episode_data(env_name: str, task: str, level: str, seed: int, timeout: float) -> dict[str, Any]:
+    env = make(env_name)
+    obs, instruction, info = env.reset(seed, {"task": task, "level": Level.parse(level)})
+    belief = Belief().update(obs)
+    planner = FastDownward.optimal(timeout_s=timeout)
+    dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(), env.current_task.goal)
+    result = planner.solve(dom, prob)
+    plan = [str(c) for c in plan_calls(result.plan)] if result.ok else None  # type: ignore[union-attr]
+    return {
+        "env": env_name,
+        "task": info["task"],
+        "task_type": info["task_type"],
+        "level": info["level"],
+        "seed": seed,
+        "instruction": instruction,
+        "goal": [str(g) for g in env.current_task.goal],
+        "objects": info["objects"],
+        "positions": info["positions"],
+        "observation": view(env.domain, env.objects, belief).to_json(),
+        "essential": info["essential"],
+        "hidden": info["hidden"],
+        "hidden_truth": info["hidden_truth"],
+        "optimal_plan": plan,
+        "planner": {"result": result.describe(), "seconds": round(result.seconds, 4)},
+    }
+
+
+@app.command("episode")
+def episode_cmd(
+    env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
+    task: Annotated[str, typer.Option(help="task id or instruction")] = "Open a drawer",
+    level: Annotated[str, typer.Option(help="high, low, stochastic or complete")] = "high",
+    seed: Annotated[int, typer.Option(help="episode seed")] = 0,
+    timeout: Annotated[float, typer.Option(help="planner timeout in seconds")] = 30.0,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+) -> None:
+    """Show one benchmark episode: instruction, observation, hidden truth, optimal plan."""
+    try:
+        data = episode_data(env, task, level, seed, timeout)
+    except (ValueError, PlannerUnavailable) as e:
+        _fail(str(e))
+        return
+    if data["optimal_plan"] is None:
+        _fail(
+            f"no plan under full knowledge: {data['planner']['result']} "
+            "(raise --timeout if the planner ran out of time)"
+        )
+    if as_json:
+        print(json.dumps(data, indent=2))
+        return
+    out.rule(
+        f"[bold]{data['env']}[/] · {data['task']} ({data['task_type']}) · level "
+        f"{data['level']} · seed {data['seed']}"
+    )
+    out.print(f"[bold]Instruction:[/] {data['instruction']}")
+    out.print(f"[bold]Goal conditions:[/] {'; '.join(data['goal'])}")
+    obs = data["observation"]
+    t = Table(title="What the robot observes", title_justify="left", show_lines=False)
+    t.add_column("known true")
+    t.add_column("known false (hidden predicates)")
+    t.add_column("unknown")
+    rows = max(len(obs["true"]), len(obs["false"]), len(obs["unknown"]))
+    for i in range(rows):
+        t.add_row(*(obs[k][i] if i < len(obs[k]) else "" for k in ("true", "false", "unknown")))
+    out.print(t)
+    h = Table(
+        title="Hidden ground truth (the essential observations this level withholds)",
+        title_justify="left",
+    )
+    h.add_column("atom")
+    h.add_column("truth")
+    for atom, value in data["hidden_truth"].items():
+        h.add_row(atom, "true" if value else "false")
+    if not data["hidden_truth"]:
+        h.add_row("(nothing hidden at this level)", "")
+    out.print(h)
+    out.print(f"essential observations: {', '.join(data['essential']) or 'none'}")
+    out.print(f"hidden at this level:   {', '.join(data['hidden']) or 'none'}")
+    if data["optimal_plan"] is not None:
+        out.print(
+            f"[bold]Optimal plan under full knowledge[/] (Fast Downward, A* + LM-cut, "
+            f"{data['planner']['seconds']:.2f} s):"
+        )
+        for i, step in enumerate(data["optimal_plan"], 1):
+            out.print(f"  {i}. {step}")
+
+
+def main() -> None:
+    try:
+        app()
+    except KeyboardInterrupt:
+        err.print("interrupted")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

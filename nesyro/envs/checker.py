@@ -1,0 +1,145 @@
+"""``check_env``: the conformance test a plug-in environment must pass (cf. Gymnasium's).
+
+Each check raises :class:`EnvCheckError` with a message naming the task, level and seed at
+fault, so a plug-in author sees at once what to fix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+from nesyro.envs.base import Environment, Level
+from nesyro.symbolic.belief import Belief, Observation, Truth
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import DomainError
+from nesyro.symbolic.pddl import plan_calls, planning_task
+
+
+class EnvCheckError(AssertionError):
+    """An environment does not conform; the message says where and why."""
+
+
+_PROTOCOL = tuple(
+    m for m in vars(Environment) if not m.startswith("_") and m not in ("name", "domain")
+)
+
+Solver = Callable[[str, str], Sequence[Sequence[str]] | None]
+
+
+def check_env(
+    env: Environment,
+    solve: Solver,
+    seeds: Sequence[int] = (0, 1, 2),
+    levels: Sequence[Level] = tuple(Level),
+) -> None:
+    """Run every conformance check; ``solve(domain, problem)`` returns a plan or ``None``."""
+    missing = [m for m in _PROTOCOL if not hasattr(type(env), m)]
+    if missing:
+        raise EnvCheckError(
+            f"{type(env).__name__} does not implement the Environment protocol: "
+            f"missing {', '.join(missing)}"
+        )
+    tasks = env.tasks()
+    if not tasks:
+        raise EnvCheckError(f"{env.name}: tasks() is empty")
+    for task in tasks:
+        for lv in levels:
+            for seed in seeds:
+                where = f"{env.name} task {task.id!r} level {lv.value} seed {seed}"
+                _check_determinism(env, task.id, lv, seed, where)
+                _check_reveals(env, task.id, lv, seed, where)
+        _check_reachable(env, task.id, seeds, solve)
+    _check_skills(env, tasks[0].id)
+
+
+def _reset(env: Environment, task: str, lv: Level, seed: int) -> tuple[Observation, str, dict]:
+    return env.reset(seed, {"task": task, "level": lv})
+
+
+def _check_determinism(env: Environment, task: str, lv: Level, seed: int, where: str) -> None:
+    a = _reset(env, task, lv, seed)
+    b = _reset(env, task, lv, seed)
+    if a[0] != b[0] or a[1] != b[1] or a[2] != b[2]:
+        raise EnvCheckError(f"{where}: reset is not deterministic for a fixed seed")
+
+
+def _check_reveals(env: Environment, task: str, lv: Level, seed: int, where: str) -> None:
+    obs, _, info = _reset(env, task, lv, seed)
+    belief = Belief().update(obs)
+    hidden, essentials = list(env.hidden), list(env.essentials)
+    n, k = len(essentials), len(hidden)
+    if info.get("hidden") != [e.label for e in hidden]:
+        raise EnvCheckError(f"{where}: info['hidden'] does not list the hidden observations")
+    rule = {
+        Level.COMPLETE: k == 0,
+        Level.HIGH: n == 0 or k > n / 2,
+        Level.LOW: n == 0 or (k >= 1 and (n - k >= k or n == 1)),
+        Level.STOCHASTIC: 0 <= k <= n,
+    }[lv]
+    if not rule:
+        raise EnvCheckError(
+            f"{where}: hides {k} of {n} essential observations, which the level does not allow"
+        )
+    for e in hidden:
+        leaked = [a for a in e.atoms if belief.value(a) is not Truth.UNKNOWN]
+        if leaked:
+            raise EnvCheckError(f"{where}: hidden observation '{e.label}' leaks {leaked[0]}")
+    for e in essentials:
+        if e in hidden:
+            continue
+        unknown = [a for a in e.atoms if belief.value(a) is Truth.UNKNOWN]
+        if unknown:
+            raise EnvCheckError(
+                f"{where}: revealed observation '{e.label}' leaves {unknown[0]} unknown"
+            )
+
+
+def _check_reachable(env: Environment, task: str, seeds: Sequence[int], solve: Solver) -> None:
+    for seed in seeds:
+        where = f"{env.name} task {task!r} seed {seed}"
+        _reset(env, task, Level.COMPLETE, seed)
+        dom, prob = planning_task(
+            env.domain, env.objects, env.full_knowledge(), env.current_task.goal
+        )
+        plan = solve(dom, prob)
+        if plan is None:
+            raise EnvCheckError(f"{where}: the goal is not reachable under full knowledge")
+        for call in plan_calls(plan):
+            _, info = env.step(call)
+            if not info.get("success"):
+                raise EnvCheckError(f"{where}: planned step {call} failed in the environment")
+        if not env.success():
+            raise EnvCheckError(
+                f"{where}: the full-knowledge plan does not reach the goal "
+                f"(goal conditions {env.goal_conditions()})"
+            )
+        if env.irreversible_actions:
+            raise EnvCheckError(f"{where}: the full-knowledge plan counted an irreversible action")
+
+
+def _check_skills(env: Environment, task: str) -> None:
+    _reset(env, task, Level.COMPLETE, 0)
+    try:
+        env.step(SkillCall("no_such_skill__", ()))
+    except DomainError:
+        pass
+    else:
+        raise EnvCheckError(f"{env.name}: step() accepted a skill that is not in the domain")
+    for skill in env.domain.skills:
+        args = []
+        for _, typ in skill.params:
+            names = env.domain.objects_of(env.objects, typ)
+            if not names:
+                raise EnvCheckError(
+                    f"{env.name}: skill {skill.name} needs a {typ}, the scene has none"
+                )
+            args.append(names[0])
+        _reset(env, task, Level.COMPLETE, 0)
+        before = env.state
+        _, info = env.step(SkillCall(skill.name, tuple(args)))
+        expected = env.domain.apply(before, env.domain.ground(skill.name, args, env.objects))
+        if expected.state != env.state or expected.success != info.get("success"):
+            raise EnvCheckError(
+                f"{env.name}: {skill.name}({', '.join(args)}) does not follow "
+                "the domain's definition of the skill"
+            )
