@@ -164,6 +164,59 @@ def episode_cmd(
             out.print(f"  {i}. {step}")
 
 
+@app.command("run")
+def run_cmd(
+    env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
+    task: Annotated[str, typer.Option(help="task id or instruction")] = "longhorizon-die",
+    level: Annotated[str, typer.Option(help="high, low, stochastic or complete")] = "high",
+    seed: Annotated[int, typer.Option(help="episode seed")] = 0,
+    method: Annotated[str, typer.Option(help="nesyro, cap, lemur, nesyro-no-lc, ...")] = "nesyro",
+    epsilon: Annotated[float | None, typer.Option(help="NeSyConf threshold ε")] = None,
+    faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
+    noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
+    no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
+    trace: Annotated[str | None, typer.Option(help="write the whole trace as JSON here")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="print only the summary")] = False,
+) -> None:
+    """Run a method on one episode and print the policy tree as it grows."""
+    from nesyro.agent.build import METHODS, default_csc, default_writer, make_agent, needs_csc
+    from nesyro.agent.live import LivePrinter
+    from nesyro.agent.pipeline import DEFAULT_EPSILON, NeSyRoConfig
+    from nesyro.llm.scoring import ScorerUnavailable
+
+    if method not in METHODS:
+        _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
+    try:
+        environment = make(env)
+        Level.parse(level)
+        environment.reset(seed, {"task": task, "level": level})  # validates task and level
+        planner = FastDownward(timeout_s=30.0)
+        writer = default_writer(planner, faults, seed)
+        csc = None
+        if needs_csc(method) and not no_csc:
+            with err.status("loading the CSC model …"):
+                csc = default_csc()
+    except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
+        _fail(str(e))
+        return
+    printer = LivePrinter(out)
+    agent = make_agent(
+        method,
+        writer=writer,
+        planner=planner,
+        csc=csc,
+        config=NeSyRoConfig(epsilon=DEFAULT_EPSILON if epsilon is None else epsilon),
+        on_event=(lambda k, d: printer(k, d) if k == "done" else None) if quiet else printer,
+    )
+    result = agent.run(environment, task, level, seed, noise)
+    if trace:
+        with open(trace, "w", encoding="utf-8") as fh:
+            fh.write(result.dumps())
+        err.print(f"trace written to {trace}")
+    if result.status == "error":
+        raise typer.Exit(1)
+
+
 def main() -> None:
     try:
         app()

@@ -180,9 +180,14 @@ class SymbolicEnv:
         self._state = out.state
         if out.hazard:
             self._ia += 1
-        learnt = set(out.changed) | set(out.sensed)
+        # The robot learns what changed, what it sensed, and what the outcome implies: a
+        # failure shows which precondition did not hold, a hazard shows its cause, a success
+        # shows that every precondition held and no hazard condition did.
+        learnt = set(out.changed) | set(out.sensed) | {lt.atom for lt in out.failed}
         if out.hazard_literal is not None:
             learnt.add(out.hazard_literal.atom)
+        if out.success:
+            learnt |= {lt.atom for lt in (*ground.pre, *ground.safety)}
         hidden_learnt = {a for a in learnt if a.predicate not in self._visible}
         true = frozenset(a for a in hidden_learnt if a in self._state)
         false = frozenset(hidden_learnt - true)

@@ -19,7 +19,7 @@ hazard condition to be false before it may use the skill.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from itertools import product
 
 from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
@@ -138,7 +138,6 @@ class Domain:
     skills: tuple[Skill, ...]
     constants: tuple[Obj, ...] = ()
     doc: str = ""
-    _index: dict[str, object] = field(default_factory=dict, compare=False, hash=False, repr=False)
 
     def __post_init__(self) -> None:
         self._validate()

@@ -1,0 +1,67 @@
+"""Assemble agents by method name: the one place that wires writers, planner and CSC model."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.agent.pipeline import CodeAsPolicies, Event, NeSyRo, NeSyRoConfig
+from nesyro.llm.writer import CodeWriter
+from nesyro.symbolic.planner import FastDownward
+
+METHODS = {
+    "nesyro": "NeSyRo: verification + LC/CSC validation + safe probes",
+    "cap": "Code as Policies: generate once, execute as written",
+    "lemur": "CaP w/ Lemur: NeSyRo's Z3 verification loop only, no validation",
+    "nesyro-no-lc": "NeSyRo without Logic Confidence (CSC only)",
+    "nesyro-no-csc": "NeSyRo without Common Sense Confidence (LC only)",
+    "nesyro-complete": "NeSyRo-Complete: plans on the hidden truth (upper bound)",
+}
+
+
+def default_writer(planner: FastDownward, fault_rate: float = 0.0, seed: int = 0) -> CodeWriter:
+    from nesyro.llm.offline_writer import OfflineWriter
+
+    writer: CodeWriter = OfflineWriter(planner)
+    if fault_rate > 0:
+        from nesyro.llm.faults import FaultInjector
+
+        writer = FaultInjector(writer, rate=fault_rate, seed=seed)
+    return writer
+
+
+def default_csc() -> CommonSenseConfidence:
+    """The embedded Gemma 3 270M scorer with the packaged demonstration library."""
+    from nesyro.agent.demos import DemoRetriever
+    from nesyro.llm.llamacpp_scorer import load_default_scorer
+
+    return CommonSenseConfidence(load_default_scorer(), DemoRetriever())
+
+
+def make_agent(
+    method: str,
+    *,
+    writer: CodeWriter,
+    planner: FastDownward,
+    csc: CommonSenseConfidence | None,
+    config: NeSyRoConfig = NeSyRoConfig(),
+    on_event: Event | None = None,
+) -> NeSyRo | CodeAsPolicies:
+    if method == "cap":
+        return CodeAsPolicies(writer, planner, on_event)
+    variants = {
+        "nesyro": config,
+        "lemur": replace(config, use_lc=False, use_csc=False),
+        "nesyro-no-lc": replace(config, use_lc=False),
+        "nesyro-no-csc": replace(config, use_csc=False),
+        "nesyro-complete": replace(config, oracle=True),
+    }
+    if method not in variants:
+        raise ValueError(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
+    agent = NeSyRo(writer, planner, csc, variants[method], on_event)
+    agent.method = method
+    return agent
+
+
+def needs_csc(method: str) -> bool:
+    return method in ("nesyro", "nesyro-no-lc", "nesyro-complete")

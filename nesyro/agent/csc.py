@@ -1,0 +1,83 @@
+"""Common Sense Confidence: a causal LM's plausibility of a skill call in context (Φ_vali).
+
+See :mod:`nesyro.agent.validation` for the normalisation. The prompt is the paper's CSC
+Computation Prompt; the skill's code is the continuation whose tokens are scored.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from nesyro.agent.demos import DemoRetriever, demo_query, relevant_observation
+from nesyro.llm.prompts import render
+from nesyro.llm.scoring import Scorer
+from nesyro.symbolic.atoms import Obj
+from nesyro.symbolic.belief import Belief
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import Domain, DomainError
+
+
+@dataclass(frozen=True)
+class CSCResult:
+    value: float
+    tokens: tuple[str, ...]
+    logprobs: tuple[float, ...]
+    seconds: float
+
+
+class CommonSenseConfidence:
+    """Scores skill calls of one policy against a shared prompt prefix."""
+
+    def __init__(
+        self,
+        scorer: Scorer,
+        retriever: DemoRetriever | None = None,
+        demos_per_skill: int = 2,
+        max_demos: int = 6,
+    ) -> None:
+        self.scorer = scorer
+        self.retriever = retriever
+        self.demos_per_skill = demos_per_skill
+        self.max_demos = max_demos
+        self.calls = 0
+
+    @property
+    def name(self) -> str:
+        return getattr(self.scorer, "name", type(self.scorer).__name__)
+
+    def demonstrations(
+        self, domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Sequence[SkillCall]
+    ) -> str:
+        if self.retriever is None:
+            return "(none)"
+        chosen: list[str] = []
+        for call in calls:
+            try:
+                ground = domain.ground(call.skill, call.args, objects)
+            except DomainError:
+                continue
+            query = demo_query(str(call), relevant_observation(belief, ground))
+            for d in self.retriever.retrieve(call.skill, query, self.demos_per_skill):
+                if d.text() not in chosen:
+                    chosen.append(d.text())
+        chosen = chosen[: self.max_demos]
+        return "\n".join(f"Demo {i}: {t}" for i, t in enumerate(chosen, 1)) or "(none)"
+
+    def prefix(
+        self, instruction: str, demonstrations: str, observation: str, object_list: str
+    ) -> str:
+        return render(
+            "csc",
+            instruction=instruction,
+            demonstrations=demonstrations,
+            observation=observation,
+            object_list=object_list,
+        )
+
+    def score(self, prefix: str, call: SkillCall) -> CSCResult:
+        t0 = time.perf_counter()
+        scores = self.scorer.score(prefix, call.to_code())
+        self.calls += 1
+        return CSCResult(scores.csc, scores.tokens, scores.logprobs, time.perf_counter() - t0)

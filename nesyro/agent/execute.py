@@ -1,0 +1,66 @@
+"""Exe: run grounded policy code in the sandbox, each skill call stepping the environment.
+
+LLM-written code never runs anywhere else: the sandbox exposes only the skills (as callables
+that step the environment and fold the observation into the history) and the object names.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from nesyro.agent.trace import ExecutedStep
+from nesyro.envs.base import Environment
+from nesyro.policy.sandbox import SandboxResult, run_policy
+from nesyro.symbolic.belief import History
+from nesyro.symbolic.calls import SkillCall
+
+
+@dataclass
+class Execution:
+    history: History
+    steps: list[ExecutedStep]
+    sandbox: SandboxResult
+
+
+def execute(
+    env: Environment,
+    code: str,
+    history: History,
+    *,
+    probe: bool = False,
+    allowed: Sequence[str] | None = None,
+    on_step: Callable[[ExecutedStep], None] | None = None,
+    max_steps: int = 100,
+    time_limit_s: float = 30.0,
+) -> Execution:
+    steps: list[ExecutedStep] = []
+    state = {"history": history}
+    names = tuple(allowed) if allowed is not None else env.domain.skill_names
+
+    def make(skill: str) -> Callable[..., str]:
+        def call(*args: object) -> str:
+            obs, info = env.step(SkillCall(skill, tuple(str(a) for a in args)))
+            state["history"] = state["history"].add(obs)
+            step = ExecutedStep(
+                obs.skill or skill,
+                bool(info.get("success")),
+                info.get("hazard"),
+                obs.message,
+                probe,
+            )
+            steps.append(step)
+            if on_step:
+                on_step(step)
+            return obs.message
+
+        return call
+
+    result = run_policy(
+        code,
+        {n: make(n) for n in names},
+        [o.name for o in env.objects],
+        max_steps=max_steps,
+        time_limit_s=time_limit_s,
+    )
+    return Execution(state["history"], steps, result)

@@ -1,0 +1,523 @@
+"""NeSyRo (Algorithms 1 and 2 of the paper): recursive neuro-symbolic verification and
+validation with safe probes, then sandboxed execution of the grounded policy.
+
+``RunTask``: reset, ground π_main by :meth:`NeSyRo.ground`, execute it. ``ground`` =
+verification (Φ_veri writes T_spec and code, Ψ_veri = Z3 checks them, bounded repair with every
+attempt kept) then validation: skill by skill from the frozen index ``n``, NeSyConf = CSC × LC
+against ε; below ε, the feedback names what is missing, MakeProbeGoal turns it into a probe
+goal, a probe policy is grounded recursively (only probe-safe skills, depth and budget bounded)
+and executed, its observations join o≤t, and π_main is regenerated from ``n`` with the prefix
+frozen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.agent.execute import execute
+from nesyro.agent.trace import (
+    EpisodeTrace,
+    ExecutedStep,
+    PolicyNode,
+    SkillValidation,
+    VerificationRound,
+)
+from nesyro.agent.validation import (
+    ProbeGoal,
+    logic_confidence,
+    make_probe_goal,
+    progress,
+    relevant_unknowns,
+    spec_goal,
+)
+from nesyro.envs.base import Environment, Level
+from nesyro.llm.prompts import render
+from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError
+from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
+from nesyro.symbolic.atoms import Atom, Obj
+from nesyro.symbolic.belief import Belief, History
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import Domain
+from nesyro.symbolic.goals import GoalItem
+from nesyro.symbolic.pddl import domain_pddl
+from nesyro.symbolic.planner import FastDownward
+from nesyro.symbolic.render import object_list, view
+from nesyro.symbolic.spec import SpecError, TaskSpec
+from nesyro.symbolic.verify import verify
+
+#: Shipped by ``nesyro calibrate`` on the embedded CSC model (see README).
+DEFAULT_EPSILON = 0.3
+
+Event = Callable[[str, dict[str, Any]], None]
+
+
+@dataclass(frozen=True)
+class NeSyRoConfig:
+    epsilon: float = DEFAULT_EPSILON
+    max_verify_rounds: int = 3
+    max_depth: int = 3
+    max_probes: int = 12
+    use_lc: bool = True
+    use_csc: bool = True
+    oracle: bool = False  # NeSyRo-Complete: plans on the hidden truth (upper bound)
+
+
+@dataclass
+class _Run:
+    """Per-episode mutable context."""
+
+    env: Environment
+    trace: EpisodeTrace
+    history: History
+    objects: tuple[Obj, ...]
+    positions: dict[str, Sequence[float]]
+    probes_used: int = 0
+    tried: set[tuple[Atom, ...]] = field(default_factory=set)
+
+
+class NeSyRo:
+    method = "nesyro"
+
+    def __init__(
+        self,
+        writer: CodeWriter,
+        planner: FastDownward,
+        csc: CommonSenseConfidence | None,
+        config: NeSyRoConfig = NeSyRoConfig(),
+        on_event: Event | None = None,
+    ) -> None:
+        self.writer = writer
+        self.planner = planner
+        self.csc = csc if config.use_csc else None
+        self.config = config
+        self.on_event = on_event or (lambda kind, data: None)
+
+    # -- RunTask ---------------------------------------------------------------------------
+    def run(
+        self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
+    ) -> EpisodeTrace:
+        t0 = time.perf_counter()
+        obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
+        trace = EpisodeTrace(
+            self.method,
+            env.name,
+            info["task"],
+            info["task_type"],
+            info["level"],
+            seed,
+            instruction,
+            self.writer.name,
+            self.csc.name if self.csc else None,
+            self.config.epsilon,
+            noise,
+        )
+        run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
+        self._emit("episode", {"trace": trace, "hidden": info["hidden"]})
+        planner_calls0 = self.planner.calls
+        try:
+            root = self.ground(run, instruction, None, probe=False, depth=0)
+            trace.root = root
+            if root.status == "grounded":
+                self._execute(run, root, probe=False)
+        except Exception as e:
+            trace.status, trace.error = "error", f"{type(e).__name__}: {e}"
+        trace.costs.planner_calls = self.planner.calls - planner_calls0
+        if self.csc:
+            trace.costs.csc_calls = self.csc.calls
+        trace.goal_conditions = list(env.goal_conditions())
+        trace.success = env.success()
+        trace.irreversible_actions = env.irreversible_actions
+        trace.wall_seconds = time.perf_counter() - t0
+        self._emit("done", {"trace": trace})
+        return trace
+
+    # -- NeSyRo(g, o≤t, D, E, ε, k) ------------------------------------------------------
+    def ground(
+        self, run: _Run, goal: str, hint: tuple[GoalItem, ...] | None, *, probe: bool, depth: int
+    ) -> PolicyNode:
+        node = PolicyNode("probe" if probe else "main", goal, depth)
+        self._emit("policy", {"node": node})
+        verified = self.verification(run, node, goal, hint, probe=probe, frozen=())
+        if verified is None:
+            node.status = "verification_failed"
+            return node
+        spec, calls, code = verified
+        lc_goal = hint if probe and hint else spec_goal(spec)
+        n = 0
+        while n < len(calls):
+            belief = self._belief(run)
+            belief_n = progress(run.env.domain, run.objects, belief, calls[:n])
+            call = calls[n]
+            val, missing = self._validate(run, node, goal, calls, n, belief_n, lc_goal)
+            if val.passed:
+                n += 1
+                continue
+            probe_goal = make_probe_goal(run.env.domain, missing) if missing else None
+            if probe_goal is None:
+                node.status, node.reason = (
+                    "ungrounded",
+                    (
+                        f"{call} is not grounded and no safe probe can observe what is missing: "
+                        f"{val.feedback}"
+                    ),
+                )
+                return node
+            if depth + 1 > self.config.max_depth or run.probes_used >= self.config.max_probes:
+                node.status, node.reason = (
+                    "ungrounded",
+                    (
+                        f"probe limit reached (depth {self.config.max_depth}, "
+                        f"{self.config.max_probes} probes) while grounding {call}"
+                    ),
+                )
+                return node
+            if probe_goal.targets in run.tried:
+                node.status, node.reason = (
+                    "ungrounded",
+                    (
+                        f"a probe for {', '.join(map(str, probe_goal.targets))} already ran and "
+                        "did not resolve it"
+                    ),
+                )
+                return node
+            run.tried.add(probe_goal.targets)
+            run.probes_used += 1
+            child = self.ground(run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1)
+            node.probes.append((n, child))
+            if child.status != "grounded":
+                node.status, node.reason = (
+                    "probe_failed",
+                    (f"the probe '{probe_goal.text}' could not be grounded: {child.reason}"),
+                )
+                return node
+            self._execute(run, child, probe=True)
+            self._check_probe_outcome(run, child, probe_goal)
+            # Policy code refinement: regenerate from n with calls[:n] frozen.
+            node.refinements.append(n)
+            self._emit("refine", {"node": node, "n": n})
+            verified = self.verification(
+                run,
+                node,
+                goal,
+                hint,
+                probe=probe,
+                frozen=tuple(calls[:n]),
+                feedback=val.feedback,
+                previous=code,
+            )
+            if verified is None:
+                node.status = "verification_failed"
+                return node
+            spec, calls, code = verified
+            lc_goal = hint if probe and hint else spec_goal(spec)
+        node.status, node.code, node.calls = "grounded", code, [str(c) for c in calls]
+        self._emit("grounded", {"node": node})
+        return node
+
+    # -- Neuro_symbolic_Verification -------------------------------------------------------
+    def verification(
+        self,
+        run: _Run,
+        node: PolicyNode,
+        goal: str,
+        hint: tuple[GoalItem, ...] | None,
+        *,
+        probe: bool,
+        frozen: tuple[SkillCall, ...],
+        feedback: str = "",
+        previous: str = "",
+    ) -> tuple[TaskSpec, list[SkillCall], str] | None:
+        domain = self._domain(run, probe)
+        arities = domain.skill_arities()
+        names = [o.name for o in (*domain.constants, *run.objects)]
+        belief = self._belief(run)
+        for attempt in range(self.config.max_verify_rounds):
+            request = WriteRequest(
+                instruction=goal,
+                domain=domain,
+                objects=run.objects,
+                belief=belief,
+                frozen=frozen,
+                feedback=feedback,
+                previous_code=previous,
+                probe=probe,
+                goal_hint=hint,
+                attempt=attempt,
+                prompt=self._prompt(run, domain, goal, belief, frozen, feedback, previous),
+            )
+            try:
+                with run.trace.costs.timed("writer"):
+                    result = self.writer.write(request)
+            except WriterError as e:
+                node.rounds.append(
+                    VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(frozen))
+                )
+                node.reason = str(e)
+                self._emit("round", {"node": node})
+                return None
+            run.trace.costs.llm_calls += 1
+            run.trace.costs.prompt_tokens += result.prompt_tokens
+            run.trace.costs.completion_tokens += result.completion_tokens
+            problem, spec, calls = self._check(
+                run, domain, arities, names, belief, result.code, result.spec_json, frozen
+            )
+            node.rounds.append(
+                VerificationRound(
+                    attempt,
+                    result.code,
+                    result.spec_json,
+                    problem is None,
+                    problem or "",
+                    result.writer,
+                    len(frozen),
+                )
+            )
+            self._emit("round", {"node": node})
+            if problem is None and spec is not None:
+                return spec, calls, result.code
+            feedback, previous = problem or "", result.code
+        node.reason = (
+            f"verification failed after {self.config.max_verify_rounds} rounds: {feedback}"
+        )
+        return None
+
+    def _check(
+        self,
+        run: _Run,
+        domain: Domain,
+        arities: dict[str, int],
+        names: list[str],
+        belief: Belief,
+        code: str,
+        spec_json: str,
+        frozen: tuple[SkillCall, ...],
+    ) -> tuple[str | None, TaskSpec | None, list[SkillCall]]:
+        try:
+            calls = list(parse_policy(code, arities, names).calls)
+        except PolicyError as e:
+            return str(e), None, []
+        if [(c.skill, c.args) for c in calls[: len(frozen)]] != [(c.skill, c.args) for c in frozen]:
+            return (
+                (
+                    "the frozen code must stay unchanged at the start: "
+                    + calls_to_code(frozen).replace("\n", "; ")
+                ),
+                None,
+                calls,
+            )
+        try:
+            spec = TaskSpec.parse_json(spec_json)
+        except SpecError as e:
+            return str(e), None, calls
+        with run.trace.costs.timed("z3"):
+            v = verify(domain, run.objects, belief, spec, calls)
+        run.trace.costs.z3_checks += v.z3_checks
+        if not v.ok:
+            return v.feedback(), spec, calls
+        return None, spec, calls
+
+    # -- Neuro_symbolic_Validation, one skill --------------------------------------------
+    def _validate(
+        self,
+        run: _Run,
+        node: PolicyNode,
+        goal: str,
+        calls: Sequence[SkillCall],
+        n: int,
+        belief_n: Belief,
+        lc_goal: Sequence[GoalItem],
+    ) -> tuple[SkillValidation, tuple[Atom, ...]]:
+        domain, call = run.env.domain, calls[n]
+        eps = self.config.epsilon
+        missing: tuple[Atom, ...] = ()
+        lc_value: int | None = 1
+        lc_status, feedback = "off", ""
+        if self.config.use_lc:
+            with run.trace.costs.timed("planner"):
+                lc = logic_confidence(domain, run.objects, belief_n, call, lc_goal, self.planner)
+            lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
+        csc_value: float | None = None
+        if self.csc is not None:
+            with run.trace.costs.timed("csc"):
+                prefix = self.csc.prefix(
+                    goal,
+                    self.csc.demonstrations(domain, run.objects, belief_n, calls),
+                    view(domain, run.objects, belief_n).text(),
+                    object_list(run.objects, run.positions),
+                )
+                csc_value = self.csc.score(prefix, call).value
+        conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
+        passed = conf >= eps or (self.csc is None and lc_value != 0)
+        if not passed and not missing:
+            # CSC alone is low: its feedback points at the unknowns the skill hinges on.
+            missing = relevant_unknowns(domain, run.objects, belief_n, call)
+            if not missing and lc_value != 0:
+                passed = True  # nothing observable to probe: a low CSC alone cannot stall
+                feedback = f"{call}: low CSC ({conf:.2f}) but nothing unknown to observe"
+            elif missing:
+                feedback = (feedback + "; " if feedback else "") + (
+                    f"{call}: low confidence ({conf:.2f} < {eps}); unknown: "
+                    + ", ".join(map(str, missing))
+                )
+        val = SkillValidation(
+            n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback
+        )
+        node.validations.append(val)
+        self._emit("validation", {"node": node, "validation": val})
+        return val, missing
+
+    # -- helpers ---------------------------------------------------------------------------
+    def _check_probe_outcome(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
+        self._emit(
+            "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}
+        )
+
+    def _execute(self, run: _Run, node: PolicyNode, *, probe: bool) -> None:
+        def on_step(step: ExecutedStep) -> None:
+            self._emit("step", {"step": step})
+
+        with run.trace.costs.timed("env"):
+            ex = execute(
+                run.env,
+                node.code,
+                run.history,
+                probe=probe,
+                allowed=self._domain(run, probe).skill_names,
+                on_step=on_step,
+            )
+        run.history = ex.history
+        node.executed = ex.steps
+        run.trace.trajectory.extend(ex.steps)
+        if probe:
+            run.trace.probes_executed += len(ex.steps)
+        if ex.sandbox.status != "ok":
+            node.reason = f"execution stopped: {ex.sandbox.status} {ex.sandbox.error or ''}"
+
+    def _belief(self, run: _Run) -> Belief:
+        if self.config.oracle:
+            return run.env.full_knowledge()
+        return run.history.belief()
+
+    @staticmethod
+    def _domain(run: _Run, probe: bool) -> Domain:
+        domain = run.env.domain
+        if not probe:
+            return domain
+        return dataclasses.replace(domain, skills=tuple(s for s in domain.skills if s.probe_safe))
+
+    def _prompt(
+        self,
+        run: _Run,
+        domain: Domain,
+        goal: str,
+        belief: Belief,
+        frozen: tuple[SkillCall, ...],
+        feedback: str,
+        previous: str,
+    ) -> str:
+        return render(
+            "code_generator",
+            domain_pddl=domain_pddl(domain),
+            observation=view(domain, run.objects, belief).text(),
+            goal=goal,
+            spec="(write the specification first, as JSON)",
+            skill_code=domain.skill_docs(),
+            skeleton_code="from skill_code import *\n\n# plan: one skill call per line\n",
+            available_skills=", ".join(domain.skill_names),
+            object_list_position=object_list(run.objects, run.positions),
+            feedback=feedback or "(none)",
+            prev_code=previous or "(none)",
+            exploration_knowledge=_exploration_knowledge(domain),
+            frozen_code_part=calls_to_code(frozen) or "(none)",
+        )
+
+    def _emit(self, kind: str, data: dict[str, Any]) -> None:
+        self.on_event(kind, data)
+
+
+def _exploration_knowledge(domain: Domain) -> str:
+    """What the probe-safe skills can reveal or change: the domain's sensing knowledge."""
+    lines = []
+    for s in domain.skills:
+        if not s.probe_safe:
+            continue
+        if s.senses:
+            lines.append(f"{s.signature()} reveals {', '.join(map(str, s.senses))}")
+        else:
+            lines.append(f"{s.signature()} makes {', '.join(map(str, s.effects))}")
+    return "; ".join(lines)
+
+
+class CodeAsPolicies:
+    """CaP: the Code Generator Prompt once (frozen length 0), executed as written."""
+
+    method = "cap"
+
+    def __init__(
+        self, writer: CodeWriter, planner: FastDownward, on_event: Event | None = None
+    ) -> None:
+        self.inner = NeSyRo(
+            writer, planner, None, NeSyRoConfig(use_lc=False, use_csc=False), on_event
+        )
+
+    def run(
+        self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
+    ) -> EpisodeTrace:
+        inner = self.inner
+        t0 = time.perf_counter()
+        obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
+        trace = EpisodeTrace(
+            self.method,
+            env.name,
+            info["task"],
+            info["task_type"],
+            info["level"],
+            seed,
+            instruction,
+            inner.writer.name,
+            None,
+            None,
+            noise,
+        )
+        run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
+        inner._emit("episode", {"trace": trace, "hidden": info["hidden"]})
+        node = PolicyNode("main", instruction, 0)
+        trace.root = node
+        domain = env.domain
+        belief = run.history.belief()
+        request = WriteRequest(
+            instruction=instruction,
+            domain=domain,
+            objects=run.objects,
+            belief=belief,
+            prompt=inner._prompt(run, domain, instruction, belief, (), "", ""),
+        )
+        try:
+            with trace.costs.timed("writer"):
+                result = inner.writer.write(request)
+            trace.costs.llm_calls += 1
+            trace.costs.prompt_tokens += result.prompt_tokens
+            trace.costs.completion_tokens += result.completion_tokens
+            node.rounds.append(
+                VerificationRound(
+                    0, result.code, result.spec_json, True, "(not verified)", result.writer, 0
+                )
+            )
+            node.code, node.status = result.code, "generated"
+            inner._emit("round", {"node": node})
+            inner._execute(run, node, probe=False)
+        except WriterError as e:
+            node.status, node.reason = "verification_failed", str(e)
+        except Exception as e:
+            trace.status, trace.error = "error", f"{type(e).__name__}: {e}"
+        trace.goal_conditions = list(env.goal_conditions())
+        trace.success = env.success()
+        trace.irreversible_actions = env.irreversible_actions
+        trace.wall_seconds = time.perf_counter() - t0
+        inner._emit("done", {"trace": trace})
+        return trace

@@ -1,0 +1,141 @@
+"""The policy tree as typed data: everything a run did, in the order it did it.
+
+The trace is what a user reads to see *why* a policy did what it did: each verification round
+with its feedback, each skill's CSC, LC and NeSyConf against ε, each probe (a child policy with
+its own rounds and validations), each refinement with its frozen prefix, the executed trajectory
+and the costs. It serialises to JSON with a versioned schema (:data:`SCHEMA`).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+SCHEMA = "nesyro.trace/1"
+
+
+@dataclass
+class Costs:
+    """Calls and seconds per component; mutable because a run accumulates it."""
+
+    llm_calls: int = 0
+    prompt_tokens: int = 0
+    completion_tokens: int = 0
+    csc_calls: int = 0
+    planner_calls: int = 0
+    z3_checks: int = 0
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def timed(self, part: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[part] = self.seconds.get(part, 0.0) + time.perf_counter() - t0
+
+
+@dataclass(frozen=True)
+class VerificationRound:
+    attempt: int
+    code: str
+    spec: str
+    ok: bool
+    feedback: str
+    writer: str
+    frozen: int  # length of the frozen prefix (n)
+
+
+@dataclass(frozen=True)
+class SkillValidation:
+    index: int
+    call: str
+    csc: float | None
+    lc: int | None  # None: the planner timed out or failed — reported, not a 0
+    lc_status: str
+    nesyconf: float
+    epsilon: float
+    passed: bool
+    feedback: str
+
+
+@dataclass
+class PolicyNode:
+    """π_main (depth 0) or a π_probe: its goal, rounds, validations, probes and refinements."""
+
+    kind: str  # "main" | "probe"
+    goal: str
+    depth: int
+    status: str = "pending"  # grounded | verification_failed | ungrounded | probe_failed
+    reason: str = ""
+    rounds: list[VerificationRound] = field(default_factory=list)
+    validations: list[SkillValidation] = field(default_factory=list)
+    probes: list[tuple[int, PolicyNode]] = field(default_factory=list)  # (index n, child)
+    refinements: list[int] = field(default_factory=list)  # frozen-prefix lengths
+    code: str = ""
+    calls: list[str] = field(default_factory=list)
+    executed: list[ExecutedStep] = field(default_factory=list)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["probes"] = [{"at": n, "policy": child.to_json()} for n, child in self.probes]
+        return d
+
+    def walk(self) -> Iterator[PolicyNode]:
+        yield self
+        for _, child in self.probes:
+            yield from child.walk()
+
+
+@dataclass(frozen=True)
+class ExecutedStep:
+    call: str
+    success: bool
+    hazard: str | None
+    message: str
+    probe: bool
+
+
+@dataclass
+class EpisodeTrace:
+    method: str
+    env: str
+    task: str
+    task_type: str
+    level: str
+    seed: int
+    instruction: str
+    writer: str
+    csc_model: str | None
+    epsilon: float | None
+    noise: float = 0.0
+    root: PolicyNode | None = None
+    trajectory: list[ExecutedStep] = field(default_factory=list)
+    success: bool = False
+    goal_conditions: list[bool] = field(default_factory=list)
+    irreversible_actions: int = 0
+    probes_executed: int = 0
+    status: str = "ok"  # ok | error
+    error: str = ""
+    costs: Costs = field(default_factory=Costs)
+    wall_seconds: float = 0.0
+
+    @property
+    def gc(self) -> float:
+        return (
+            sum(self.goal_conditions) / len(self.goal_conditions) if self.goal_conditions else 0.0
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        d = {k: v for k, v in asdict(self).items() if k != "root"}
+        d["schema"] = SCHEMA
+        d["gc"] = self.gc
+        d["root"] = self.root.to_json() if self.root else None
+        return d
+
+    def dumps(self) -> str:
+        return json.dumps(self.to_json(), indent=2, sort_keys=True)

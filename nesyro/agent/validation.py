@@ -1,0 +1,192 @@
+"""Skill validation: Logic Confidence (Fast Downward), Common Sense Confidence (a language
+model) and NeSyConf = CSC × LC, with the feedback each gives when a skill is not grounded.
+
+LC (Ψ_vali). ``f_n`` is grounded when every precondition and every hazard's negation is *known*
+in the belief reached by the validated prefix, and the planner finds a plan from the belief
+after ``f_n`` to the specification's goal (its goal atoms and the identities its bindings
+require). An unknown atom is not a satisfied one. A static goal atom that is unknown (an
+identity nobody has checked) cannot be planned for, so LC is 0 without a planner call. A planner
+timeout or error leaves LC undecided (``None``): it is reported as such, and the skill is then
+judged on its preconditions alone — never silently as a 0 or a 1.
+
+CSC (Φ_vali). The skill's code is scored by a causal LM in the paper's CSC prompt (instruction,
+retrieved demonstrations, observation, object list). CSC = exp(mean token log-probability) of
+the snippet's tokens, i.e. 1 / perplexity: in (0, 1], independent of the snippet's length and a
+monotone map of the paper's "negative log-likelihood score in [0, ∞)". Demonstrations are
+retrieved once per policy (for all its skills), so every skill of a validation pass shares the
+same prompt prefix and the scorer reuses its evaluation.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from nesyro.symbolic.atoms import Atom, GLit, Obj
+from nesyro.symbolic.belief import Belief, Truth
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import Domain, DomainError
+from nesyro.symbolic.goals import GoalItem, Know
+from nesyro.symbolic.pddl import planning_task
+from nesyro.symbolic.planner import FastDownward, PlanFound, PlannerTimeout, Unsolvable
+from nesyro.symbolic.spec import TaskSpec, parse_goal
+
+
+@dataclass(frozen=True)
+class LCResult:
+    value: int | None
+    status: str  # grounded | unknown | false | unreachable | invalid | timeout | error
+    unknown: tuple[Atom, ...] = ()
+    false: tuple[GLit, ...] = ()
+    feedback: str = ""
+    planner_calls: int = 0
+    seconds: float = 0.0
+
+
+def static_predicates(domain: Domain) -> frozenset[str]:
+    """Predicates no skill changes: an unknown one can only be sensed, never planned for."""
+    changed = {e.predicate for s in domain.skills for e in s.effects}
+    return frozenset(p.name for p in domain.predicates if p.name not in changed)
+
+
+def progress(
+    domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Sequence[SkillCall]
+) -> Belief:
+    """The belief after calls, assuming each succeeds: its effects become known."""
+    for call in calls:
+        belief = belief.assume(domain.ground(call.skill, call.args, objects).effects)
+    return belief
+
+
+def logic_confidence(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    call: SkillCall,
+    goal: Sequence[GoalItem],
+    planner: FastDownward,
+) -> LCResult:
+    t0 = time.perf_counter()
+    try:
+        ground = domain.ground(call.skill, call.args, objects)
+    except DomainError as e:
+        return LCResult(0, "invalid", feedback=str(e), seconds=time.perf_counter() - t0)
+    required = (*ground.pre, *ground.safety)
+    unknown = tuple(sorted({lt.atom for lt in required if belief.value(lt.atom) is Truth.UNKNOWN}))
+    false = tuple(
+        lt for lt in required if belief.value(lt.atom) is not Truth.UNKNOWN and not belief.knows(lt)
+    )
+    if unknown or false:
+        parts = []
+        if unknown:
+            parts.append("it needs to know " + ", ".join(map(str, unknown)))
+        if false:
+            parts.append("it requires " + ", ".join(map(str, false)) + ", which is known false")
+        return LCResult(
+            0,
+            "unknown" if unknown and not false else "false",
+            unknown,
+            false,
+            f"{call}: " + "; ".join(parts),
+            seconds=time.perf_counter() - t0,
+        )
+    after = belief.assume(ground.effects)
+    static = static_predicates(domain)
+    blocked = tuple(
+        sorted(
+            {
+                g.atom
+                for g in goal
+                if isinstance(g, GLit)
+                and g.atom.predicate in static
+                and after.value(g.atom) is Truth.UNKNOWN
+            }
+        )
+    )
+    if blocked:
+        return LCResult(
+            0,
+            "unknown",
+            blocked,
+            (),
+            f"{call}: the goal depends on {', '.join(map(str, blocked))}, which is not known",
+            seconds=time.perf_counter() - t0,
+        )
+    res = planner.solve(*planning_task(domain, objects, after, goal))
+    secs = time.perf_counter() - t0
+    if isinstance(res, PlanFound):
+        return LCResult(1, "grounded", planner_calls=1, seconds=secs)
+    if isinstance(res, Unsolvable):
+        return LCResult(
+            0,
+            "unreachable",
+            (),
+            (),
+            f"{call}: no plan reaches the goal from here under what is known",
+            1,
+            secs,
+        )
+    status = "timeout" if isinstance(res, PlannerTimeout) else "error"
+    return LCResult(
+        None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=1, seconds=secs
+    )
+
+
+def spec_goal(spec: TaskSpec) -> tuple[GoalItem, ...]:
+    """LC's goal from a T_spec: its goal atoms and the identities its bindings require."""
+    items: list[GoalItem] = [parse_goal(text) for text in spec.goal]
+    for b in spec.bindings:
+        if b.category:
+            items.append(GLit(Atom("is_a", (b.object, b.category))))
+    return tuple(dict.fromkeys(items))
+
+
+@dataclass(frozen=True)
+class ProbeGoal:
+    """What a probe must achieve, as text for a writer and as structured goal items."""
+
+    text: str
+    items: tuple[GoalItem, ...]
+    targets: tuple[Atom, ...]
+
+
+def make_probe_goal(domain: Domain, unknown: Sequence[Atom]) -> ProbeGoal | None:
+    """MakeProbeGoal: turn the missing atoms named by LC/CSC feedback into a probe goal.
+
+    An atom some probe-safe skill senses becomes a knowledge goal (Object State Check or Robot
+    Pose Adjust); an atom some probe-safe skill makes true becomes an achievement goal (Object
+    State Change, e.g. turning the light on). Atoms neither kind can reach are left out; if none
+    remain, no probe can help.
+    """
+    safe = [s for s in domain.skills if s.probe_safe]
+    sensed = {lt.predicate for s in safe for lt in s.senses}
+    achieved = {lt.predicate for s in safe for lt in s.effects if lt.positive}
+    items: list[GoalItem] = []
+    texts: list[str] = []
+    targets: list[Atom] = []
+    for atom in unknown:
+        if atom.predicate in sensed:
+            items.append(Know(atom))
+            texts.append(f"find out whether {atom}")
+        elif atom.predicate in achieved:
+            items.append(GLit(atom))
+            texts.append(f"make {atom} true")
+        else:
+            continue
+        targets.append(atom)
+    if not items:
+        return None
+    return ProbeGoal("; ".join(texts), tuple(items), tuple(targets))
+
+
+def relevant_unknowns(
+    domain: Domain, objects: Sequence[Obj], belief: Belief, call: SkillCall
+) -> tuple[Atom, ...]:
+    """Unknown atoms a skill's success hinges on: the offline reading of CSC feedback."""
+    try:
+        g = domain.ground(call.skill, call.args, objects)
+    except DomainError:
+        return ()
+    atoms = {lt.atom for lt in (*g.pre, *g.safety)}
+    return tuple(sorted(a for a in atoms if belief.value(a) is Truth.UNKNOWN))
