@@ -172,6 +172,10 @@ class Domain:
     def supertypes(self, type_name: str) -> tuple[str, ...]:
         """The type and all its ancestors, most specific first."""
         parents = {t.name: t.parent for t in self.types}
+        if type_name != "object" and type_name not in parents:
+            raise DomainError(
+                f"unknown type {type_name!r}; types are: {', '.join(self.type_names)}"
+            )
         chain = [type_name]
         while chain[-1] != "object":
             chain.append(parents[chain[-1]])
@@ -302,8 +306,8 @@ class Domain:
                 )
             if not self.is_a_type(obj.type, typ):
                 raise DomainError(
-                    f"{skill_name}: argument {var.lstrip('?')} must be a {typ}, "
-                    f"but {arg} is a {obj.type}"
+                    f"{skill_name}: argument {var.lstrip('?')} must be {_article(typ)} {typ}, "
+                    f"but {arg} is {_article(obj.type)} {obj.type}"
                 )
             binding[var] = arg
         senses: list[Atom] = []
@@ -394,6 +398,10 @@ class Domain:
 
     def skill_arities(self) -> dict[str, int]:
         return {s.name: s.arity for s in self.skills}
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
 
 
 def _apply_effects(state: frozenset[Atom], effects: Iterable[GLit]) -> frozenset[Atom]:
