@@ -1,0 +1,145 @@
+"""Per-skill CSC latency: cold (whole prompt evaluated) vs warm (prompt prefix reused).
+
+Why: NeSyRo scores every candidate skill snippet against the same long task
+context, so the cost that matters is the warm per-skill latency; the cold
+figure is what a scorer without prefix reuse would pay on every call.
+
+Run: python benchmarks/bench_csc.py [--repeats 5] [--threads N]
+Needs the CSC extra: pip install "nesyro[csc]". The machine's load average is
+printed too, since other processes competing for the cores skew the figures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+from rich.console import Console
+from rich.table import Table
+
+from nesyro.llm.llamacpp_scorer import LlamaCppScorer
+from nesyro.llm.scoring import ScorerUnavailable
+
+OBJECTS = (
+    "drawer_top (closed, unlocked)",
+    "drawer_bottom (closed, locked)",
+    "apple (on table)",
+    "banana (on counter)",
+    "cup (on shelf_1, empty)",
+    "sponge (in sink)",
+    "fridge (closed)",
+    "plate (on table, dirty)",
+    "knife (in drawer_bottom)",
+)
+
+CONTEXT = (
+    "# Python policy code for a household robot arm in a kitchen.\n"
+    "# Skills:\n"
+    "#   open_drawer(obj)      - open a closed, unlocked drawer\n"
+    "#   close_drawer(obj)     - close an open drawer\n"
+    "#   open_fridge()         - open the fridge door\n"
+    "#   pick(obj)             - grasp an object that is reachable and free\n"
+    "#   place(obj, target)    - put the held object on or into target\n"
+    "#   wipe(surface, tool)   - wipe a surface with a held tool\n"
+    "#   move_to(location)     - drive the base to a location\n"
+    "# Rules: the gripper holds one object at a time; locked drawers cannot be opened;\n"
+    "# objects inside a closed container are not reachable.\n"
+    "# Scene:\n"
+    + "".join(f"#   {obj}\n" for obj in OBJECTS)
+    + "# Previous steps: move_to(table); pick(apple)\n"
+    "# Task: put the apple into the top drawer, then clean the plate with the sponge.\n"
+    "# The robot is at the table holding the apple.\n"
+    "# Notes: keep the knife where it is; wiping needs the sponge in hand.\n"
+    "# Next step:\n"
+)
+
+SKILLS = (
+    "open_drawer(drawer_top)",
+    "place(apple, drawer_top)",
+    "close_drawer(drawer_top)",
+    "move_to(sink)",
+    "pick(sponge)",
+    "wipe(plate, sponge)",
+    "open_drawer(drawer_bottom)",
+    "pick(knife)",
+    "open_fridge()",
+    "eat_banana(ocean, 7)",
+)
+
+
+def _ms(seconds: list[float]) -> float:
+    return 1000.0 * statistics.median(seconds)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=5, help="rounds over all skills")
+    parser.add_argument("--threads", type=int, default=None, help="llama.cpp threads")
+    args = parser.parse_args()
+    console = Console()
+
+    load_before = os.getloadavg()[0]
+    t0 = time.perf_counter()
+    try:
+        scorer = LlamaCppScorer(n_threads=args.threads)
+    except ScorerUnavailable as exc:
+        console.print(f"[red]CSC scorer unavailable:[/red] {exc}")
+        return 1
+    load_s = time.perf_counter() - t0
+
+    n_prefix = len(scorer._tokenize_prefix(CONTEXT))
+    scorer.score(CONTEXT, SKILLS[0])  # warm-up: page in weights, build graphs
+
+    cold: dict[str, list[float]] = {s: [] for s in SKILLS}
+    warm: dict[str, list[float]] = {s: [] for s in SKILLS}
+    csc: dict[str, float] = {}
+    for _ in range(args.repeats):
+        for skill in SKILLS:
+            scorer.reset()  # cold: nothing cached, the whole prompt is evaluated
+            t = time.perf_counter()
+            scorer.score(CONTEXT, skill)
+            cold[skill].append(time.perf_counter() - t)
+        scorer.score(CONTEXT, SKILLS[-1])  # cache the prefix
+        for skill in SKILLS:
+            t = time.perf_counter()
+            result = scorer.score(CONTEXT, skill)
+            warm[skill].append(time.perf_counter() - t)
+            csc[skill] = result.csc
+
+    table = Table(title=f"CSC latency per skill ({scorer.name})")
+    table.add_column("skill")
+    table.add_column("tokens", justify="right")
+    table.add_column("CSC", justify="right")
+    table.add_column("cold ms", justify="right")
+    table.add_column("warm ms", justify="right")
+    table.add_column("cold/warm", justify="right")
+    for skill in SKILLS:
+        c, w = _ms(cold[skill]), _ms(warm[skill])
+        table.add_row(
+            skill,
+            str(len(scorer.tokenize(skill))),
+            f"{csc[skill]:.4f}",
+            f"{c:.0f}",
+            f"{w:.1f}",
+            f"{c / w:.1f}x",
+        )
+    all_cold = [x for xs in cold.values() for x in xs]
+    all_warm = [x for xs in warm.values() for x in xs]
+    c, w = _ms(all_cold), _ms(all_warm)
+    table.add_row("[b]median, all skills[/b]", "", "", f"{c:.0f}", f"{w:.1f}", f"{c / w:.1f}x")
+    console.print(table)
+    threads = args.threads or len(os.sched_getaffinity(0))
+    console.print(
+        f"prompt: {n_prefix} tokens; threads: {threads}; model load: {load_s:.2f} s; "
+        f"{args.repeats} repeats; load average before/after: "
+        f"{load_before:.2f}/{os.getloadavg()[0]:.2f}"
+    )
+    scorer.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
