@@ -217,6 +217,51 @@ def run_cmd(
         raise typer.Exit(1)
 
 
+@app.command("calibrate")
+def calibrate_cmd(
+    env: Annotated[str, typer.Option(help="environment to calibrate on")] = "tabletop",
+    probes: Annotated[int, typer.Option(help="groundings per skill")] = 5,
+    output: Annotated[
+        str | None, typer.Option(help="where to write ε (default: the package's data/epsilon.json)")
+    ] = None,
+) -> None:
+    """Set ε by the paper's procedure: lower quartile of CSC over grounded skills."""
+    from nesyro.agent.build import default_csc
+    from nesyro.agent.calibrate import calibrate, package_epsilon_path
+    from nesyro.llm.scoring import ScorerUnavailable
+
+    try:
+        environment = make(env)
+        planner = FastDownward.optimal(timeout_s=60.0)
+        with err.status("loading the CSC model …"):
+            csc = default_csc()
+    except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
+        _fail(str(e))
+        return
+    with err.status("scoring grounded skills …") as status:
+        result = calibrate(
+            environment, csc, planner, probes, progress=lambda msg: status.update(f"scored {msg}")
+        )
+    table = Table(title=f"CSC of grounded skills on {env} ({result.model})", title_justify="left")
+    for col in ("skill", "n", "min", "median", "max"):
+        table.add_column(col, justify="right")
+    for skill, vals in sorted(result.scores.items()):
+        if vals:
+            table.add_row(
+                skill,
+                str(len(vals)),
+                f"{min(vals):.3f}",
+                f"{sorted(vals)[len(vals) // 2]:.3f}",
+                f"{max(vals):.3f}",
+            )
+    out.print(table)
+    out.print(f"ε = {result.epsilon} (lower quartile)")
+    path = output or str(package_epsilon_path())
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(result.to_json())
+    err.print(f"written to {path}")
+
+
 def main() -> None:
     try:
         app()

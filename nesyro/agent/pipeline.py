@@ -18,6 +18,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from nesyro.agent.calibrate import shipped_epsilon
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.execute import execute
 from nesyro.agent.trace import (
@@ -50,8 +51,9 @@ from nesyro.symbolic.render import object_list, view
 from nesyro.symbolic.spec import SpecError, TaskSpec
 from nesyro.symbolic.verify import verify
 
-#: Shipped by ``nesyro calibrate`` on the embedded CSC model (see README).
-DEFAULT_EPSILON = 0.3
+#: Written by ``nesyro calibrate`` on the embedded CSC model (``nesyro/data/epsilon.json``);
+#: 0.2 only if that file is missing.
+DEFAULT_EPSILON = shipped_epsilon(0.2)
 
 Event = Callable[[str, dict[str, Any]], None]
 
@@ -339,7 +341,9 @@ class NeSyRo:
         lc_status, feedback = "off", ""
         if self.config.use_lc:
             with run.trace.costs.timed("planner"):
-                lc = logic_confidence(domain, run.objects, belief_n, call, lc_goal, self.planner)
+                lc = logic_confidence(
+                    domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :]
+                )
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
         csc_value: float | None = None
         if self.csc is not None:

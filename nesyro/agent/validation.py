@@ -66,7 +66,10 @@ def logic_confidence(
     call: SkillCall,
     goal: Sequence[GoalItem],
     planner: FastDownward,
+    rest: Sequence[SkillCall] = (),
 ) -> LCResult:
+    """LC of ``call`` from ``belief``; ``rest`` (the policy's later calls) lets an unreachable
+    goal be explained by the unknown atoms the policy would still need."""
     t0 = time.perf_counter()
     try:
         ground = domain.ground(call.skill, call.args, objects)
@@ -118,12 +121,15 @@ def logic_confidence(
     if isinstance(res, PlanFound):
         return LCResult(1, "grounded", planner_calls=1, seconds=secs)
     if isinstance(res, Unsolvable):
+        ahead = _unknown_ahead(domain, objects, after, rest)
+        why = f"; the rest of the policy needs to know {', '.join(map(str, ahead))}" if ahead \
+            else ""
         return LCResult(
             0,
             "unreachable",
+            ahead,
             (),
-            (),
-            f"{call}: no plan reaches the goal from here under what is known",
+            f"{call}: no plan reaches the goal from here under what is known{why}",
             1,
             secs,
         )
@@ -131,6 +137,20 @@ def logic_confidence(
     return LCResult(
         None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=1, seconds=secs
     )
+
+
+def _unknown_ahead(domain: Domain, objects: Sequence[Obj], belief: Belief,
+                   rest: Sequence[SkillCall]) -> tuple[Atom, ...]:
+    unknown: set[Atom] = set()
+    for call in rest:
+        try:
+            g = domain.ground(call.skill, call.args, objects)
+        except DomainError:
+            break
+        unknown |= {lt.atom for lt in (*g.pre, *g.safety)
+                    if belief.value(lt.atom) is Truth.UNKNOWN}
+        belief = belief.assume(g.effects)
+    return tuple(sorted(unknown))
 
 
 def spec_goal(spec: TaskSpec) -> tuple[GoalItem, ...]:

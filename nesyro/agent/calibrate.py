@@ -1,0 +1,112 @@
+"""Setting ε by the paper's procedure (appendix C, "Hyperparameter setting").
+
+For each skill, five groundings under varied initial conditions: seeded episodes of the scene at
+the Complete level (the knowledge a probe leaves behind), walked along the optimal plan; at each
+visited state the first call of the skill whose preconditions and safety are *known* is scored
+for CSC in the full CSC prompt. Calls that are not grounded are the paper's "non-informative"
+outliers and are excluded. ε is the lower quartile of the pooled scores.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from importlib import resources
+from itertools import product
+from pathlib import Path
+
+from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.envs.base import Environment, Level
+from nesyro.symbolic.belief import Belief, History
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.planner import FastDownward
+from nesyro.symbolic.render import object_list, view
+
+EPSILON_FILE = "epsilon.json"
+
+
+@dataclass(frozen=True)
+class Calibration:
+    epsilon: float
+    scores: dict[str, list[float]]
+    model: str
+    env: str
+    probes_per_skill: int
+
+    def to_json(self) -> str:
+        return json.dumps({"epsilon": self.epsilon, "model": self.model, "env": self.env,
+                           "probes_per_skill": self.probes_per_skill, "scores": self.scores},
+                          indent=2, sort_keys=True) + "\n"
+
+
+def _grounded_calls(env: Environment, belief: Belief, skill: str) -> Iterator[SkillCall]:
+    domain = env.domain
+    s = domain.skill(skill)
+    pools = [domain.objects_of(env.objects, t) for _, t in s.params]
+    for args in product(*pools):
+        g = domain.ground(skill, args, env.objects)
+        if all(belief.knows(lt) for lt in (*g.pre, *g.safety)):
+            yield SkillCall(skill, tuple(args))
+
+
+def calibrate(
+    env: Environment,
+    csc: CommonSenseConfidence,
+    planner: FastDownward,
+    probes_per_skill: int = 5,
+    progress: Callable[[str], None] | None = None,
+) -> Calibration:
+    scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
+    tasks = env.tasks()
+    for seed in range(probes_per_skill * 4):
+        if all(len(v) >= probes_per_skill for v in scores.values()):
+            break
+        task = tasks[seed % len(tasks)]
+        obs, instruction, info = env.reset(seed, {"task": task.id, "level": Level.COMPLETE})
+        history = History().add(obs)
+        res = planner.solve(*planning_task(env.domain, env.objects, env.full_knowledge(),
+                                           task.goal))
+        plan = list(plan_calls(res.plan)) if res.ok else []  # type: ignore[union-attr]
+        for step in [None, *plan]:
+            if step is not None:
+                o, _ = env.step(step)
+                history = history.add(o)
+            belief = history.belief()
+            wanted = [s for s, v in scores.items() if len(v) < probes_per_skill]
+            if not wanted:
+                break
+            calls = [c for s in wanted for c in [next(_grounded_calls(env, belief, s), None)]
+                     if c is not None]
+            if not calls:
+                continue
+            prefix = csc.prefix(
+                instruction,
+                csc.demonstrations(env.domain, env.objects, belief, calls),
+                view(env.domain, env.objects, belief).text(),
+                object_list(env.objects, info.get("positions", {})),
+            )
+            for call in calls:
+                scores[call.skill].append(csc.score(prefix, call).value)
+                if progress:
+                    progress(f"{call.skill}: {scores[call.skill][-1]:.3f}")
+    pooled = sorted(v for vs in scores.values() for v in vs)
+    if len(pooled) < 4:
+        raise ValueError("too few grounded skills to calibrate ε; check the scene's tasks")
+    eps = statistics.quantiles(pooled, n=4, method="inclusive")[0]
+    return Calibration(round(eps, 4), scores, csc.name, env.name, probes_per_skill)
+
+
+def shipped_epsilon(default: float) -> float:
+    """ε from the packaged calibration file, written by ``nesyro calibrate``."""
+    try:
+        text = resources.files("nesyro").joinpath(f"data/{EPSILON_FILE}").read_text("utf-8")
+        return float(json.loads(text)["epsilon"])
+    except (FileNotFoundError, KeyError, ValueError):
+        return default
+
+
+def package_epsilon_path() -> Path:
+    return Path(__file__).resolve().parent.parent / "data" / EPSILON_FILE
