@@ -262,6 +262,16 @@ def calibrate_cmd(
     err.print(f"written to {path}")
 
 
+def _register_bench() -> None:
+    from nesyro.bench.commands import bench_cmd, report_cmd
+
+    app.command("bench")(bench_cmd)
+    app.command("report")(report_cmd)
+
+
+_register_bench()
+
+
 def main() -> None:
     try:
         app()

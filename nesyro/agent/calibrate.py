@@ -23,7 +23,6 @@ from nesyro.symbolic.belief import Belief, History
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
-from nesyro.symbolic.render import object_list, view
 
 EPSILON_FILE = "epsilon.json"
 
@@ -37,9 +36,20 @@ class Calibration:
     probes_per_skill: int
 
     def to_json(self) -> str:
-        return json.dumps({"epsilon": self.epsilon, "model": self.model, "env": self.env,
-                           "probes_per_skill": self.probes_per_skill, "scores": self.scores},
-                          indent=2, sort_keys=True) + "\n"
+        return (
+            json.dumps(
+                {
+                    "epsilon": self.epsilon,
+                    "model": self.model,
+                    "env": self.env,
+                    "probes_per_skill": self.probes_per_skill,
+                    "scores": self.scores,
+                },
+                indent=2,
+                sort_keys=True,
+            )
+            + "\n"
+        )
 
 
 def _grounded_calls(env: Environment, belief: Belief, skill: str) -> Iterator[SkillCall]:
@@ -65,10 +75,11 @@ def calibrate(
         if all(len(v) >= probes_per_skill for v in scores.values()):
             break
         task = tasks[seed % len(tasks)]
-        obs, instruction, info = env.reset(seed, {"task": task.id, "level": Level.COMPLETE})
+        obs, instruction, _ = env.reset(seed, {"task": task.id, "level": Level.COMPLETE})
         history = History().add(obs)
-        res = planner.solve(*planning_task(env.domain, env.objects, env.full_knowledge(),
-                                           task.goal))
+        res = planner.solve(
+            *planning_task(env.domain, env.objects, env.full_knowledge(), task.goal)
+        )
         plan = list(plan_calls(res.plan)) if res.ok else []  # type: ignore[union-attr]
         for step in [None, *plan]:
             if step is not None:
@@ -78,16 +89,15 @@ def calibrate(
             wanted = [s for s, v in scores.items() if len(v) < probes_per_skill]
             if not wanted:
                 break
-            calls = [c for s in wanted for c in [next(_grounded_calls(env, belief, s), None)]
-                     if c is not None]
+            calls = [
+                c
+                for s in wanted
+                for c in [next(_grounded_calls(env, belief, s), None)]
+                if c is not None
+            ]
             if not calls:
                 continue
-            prefix = csc.prefix(
-                instruction,
-                csc.demonstrations(env.domain, env.objects, belief, calls),
-                view(env.domain, env.objects, belief).text(),
-                object_list(env.objects, info.get("positions", {})),
-            )
+            prefix = csc.policy_prefix(env.domain, env.objects, belief, instruction, calls)
             for call in calls:
                 scores[call.skill].append(csc.score(prefix, call).value)
                 if progress:

@@ -10,13 +10,14 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from nesyro.agent.demos import DemoRetriever, demo_query, relevant_observation
+from nesyro.agent.demos import Demo, DemoRetriever, demo_query, relevant_observation
 from nesyro.llm.prompts import render
 from nesyro.llm.scoring import Scorer
 from nesyro.symbolic.atoms import Obj
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
+from nesyro.symbolic.render import view
 
 
 @dataclass(frozen=True)
@@ -27,6 +28,23 @@ class CSCResult:
     seconds: float
 
 
+def _args_of(line: str) -> set[str]:
+    inner = line[line.index("(") + 1 : line.rindex(")")]
+    return {a.strip() for a in inner.split(",")}
+
+
+def compact(demo: Demo) -> str:
+    """A demonstration in the prompt: the paper's four fields, with the post-observation cut to
+    what changed (the rest repeats the initial observation and only costs tokens)."""
+    before = set(demo.initial_observation)
+    changed = [a for a in demo.post_observation if a not in before]
+    return (
+        f"before: {', '.join(demo.initial_observation)}; action: {demo.action}; "
+        f"after: {', '.join(changed) or 'nothing changed'}; "
+        f"success: {str(demo.success).lower()}"
+    )
+
+
 class CommonSenseConfidence:
     """Scores skill calls of one policy against a shared prompt prefix."""
 
@@ -35,7 +53,7 @@ class CommonSenseConfidence:
         scorer: Scorer,
         retriever: DemoRetriever | None = None,
         demos_per_skill: int = 2,
-        max_demos: int = 6,
+        max_demos: int = 4,
     ) -> None:
         self.scorer = scorer
         self.retriever = retriever
@@ -60,8 +78,8 @@ class CommonSenseConfidence:
                 continue
             query = demo_query(str(call), relevant_observation(belief, ground))
             for d in self.retriever.retrieve(call.skill, query, self.demos_per_skill):
-                if d.text() not in chosen:
-                    chosen.append(d.text())
+                if compact(d) not in chosen:
+                    chosen.append(compact(d))
         chosen = chosen[: self.max_demos]
         return "\n".join(f"Demo {i}: {t}" for i, t in enumerate(chosen, 1)) or "(none)"
 
@@ -74,6 +92,32 @@ class CommonSenseConfidence:
             demonstrations=demonstrations,
             observation=observation,
             object_list=object_list,
+        )
+
+    def policy_prefix(
+        self,
+        domain: Domain,
+        objects: Sequence[Obj],
+        belief: Belief,
+        goal: str,
+        calls: Sequence[SkillCall],
+    ) -> str:
+        """The CSC prompt for a policy: o≤t (not the hypothetical belief after the prefix) and
+        demonstrations for all its skills, so every skill of a pass shares one prefix and the
+        scorer evaluates it once. Only atoms about the policy's objects are shown. The template
+        puts what changes least first (objects, then o≤t, demonstrations, the instruction), so
+        a probe and its parent share the evaluated objects and observation."""
+        names = {a for c in calls for a in c.args}
+        lines = [
+            ln
+            for ln in view(domain, objects, belief).lines()
+            if "(" not in ln or ln.endswith("()") or names & _args_of(ln)
+        ]
+        return self.prefix(
+            goal,
+            self.demonstrations(domain, objects, belief, calls),
+            "\n".join(lines),
+            ", ".join(sorted(o.name for o in objects)),
         )
 
     def score(self, prefix: str, call: SkillCall) -> CSCResult:

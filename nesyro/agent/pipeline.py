@@ -120,7 +120,6 @@ class NeSyRo:
         )
         run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
         self._emit("episode", {"trace": trace, "hidden": info["hidden"]})
-        planner_calls0 = self.planner.calls
         try:
             root = self.ground(run, instruction, None, probe=False, depth=0)
             trace.root = root
@@ -128,9 +127,6 @@ class NeSyRo:
                 self._execute(run, root, probe=False)
         except Exception as e:
             trace.status, trace.error = "error", f"{type(e).__name__}: {e}"
-        trace.costs.planner_calls = self.planner.calls - planner_calls0
-        if self.csc:
-            trace.costs.csc_calls = self.csc.calls
         trace.goal_conditions = list(env.goal_conditions())
         trace.success = env.success()
         trace.irreversible_actions = env.irreversible_actions
@@ -345,16 +341,12 @@ class NeSyRo:
                     domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :]
                 )
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
+            run.trace.costs.planner_calls += lc.planner_calls
         csc_value: float | None = None
         if self.csc is not None:
             with run.trace.costs.timed("csc"):
-                prefix = self.csc.prefix(
-                    goal,
-                    self.csc.demonstrations(domain, run.objects, belief_n, calls),
-                    view(domain, run.objects, belief_n).text(),
-                    object_list(run.objects, run.positions),
-                )
-                csc_value = self.csc.score(prefix, call).value
+                csc_value = self.csc.score(self._csc_prefix(run, goal, calls), call).value
+            run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
         passed = conf >= eps or (self.csc is None and lc_value != 0)
         if not passed and not missing:
@@ -376,6 +368,10 @@ class NeSyRo:
         return val, missing
 
     # -- helpers ---------------------------------------------------------------------------
+    def _csc_prefix(self, run: _Run, goal: str, calls: Sequence[SkillCall]) -> str:
+        assert self.csc is not None
+        return self.csc.policy_prefix(run.env.domain, run.objects, self._belief(run), goal, calls)
+
     def _check_probe_outcome(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
         self._emit(
             "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}

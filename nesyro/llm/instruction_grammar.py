@@ -71,7 +71,6 @@ ACTIONS = (
     "inspect",
     "look_in",
 )
-_PROBE_ACTIONS = frozenset({"find_out", "inspect", "look_in"})
 _BE = frozenset({"is", "are", "be"})
 _SEPARATORS = frozenset({",", ";", ".", "and", "then", "!", "?", ":"})
 _MAX_LIST = 16
@@ -1149,7 +1148,7 @@ class _Parser:
 
 
 #: Nouns that name a whole type rather than one object ("thing", "object").
-_GENERIC_NOUNS = frozenset({"thing", "object", "item", "location", "place", "surface", "switch"})
+_GENERIC_NOUNS = frozenset({"thing", "object", "item", "location", "place"})
 
 
 def _subgoal(

@@ -1,0 +1,119 @@
+"""``nesyro bench`` and ``nesyro report``: typer command functions, registered by the CLI.
+
+Bad input (an unknown method, environment, level or task, an unreadable database) is one line
+on stderr and exit code 2, as everywhere in the CLI; results go to stdout.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from nesyro.bench.runner import EXECUTORS, SweepError
+
+stdout = Console()
+err = Console(stderr=True, soft_wrap=True)
+
+
+def _fail(message: str) -> None:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(2)
+
+
+def bench_cmd(
+    env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
+    methods: Annotated[
+        str, typer.Option(help="comma-separated method ids, or 'all' (every implemented one)")
+    ] = "all",
+    levels: Annotated[
+        str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")
+    ] = "all",
+    trials: Annotated[int, typer.Option(help="seeds per cell: 0 .. trials-1")] = 10,
+    db: Annotated[str, typer.Option(help="SQLite results file (resumed if it exists)")] = (
+        "results.sqlite"
+    ),
+    executor: Annotated[str, typer.Option(help="pool (local processes), ray or serial")] = "pool",
+    address: Annotated[
+        str | None, typer.Option(help="Ray cluster address to join (ray executor)")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="worker processes (default: one per core)")
+    ] = None,
+    no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
+    faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
+    tasks: Annotated[
+        str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
+    ] = None,
+    noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
+    retry_errors: Annotated[
+        bool, typer.Option("--retry-errors", help="run stored error episodes again")
+    ] = False,
+) -> None:
+    """Run a resumable sweep: every method on the same seeded episodes, stored in SQLite."""
+    from nesyro.bench.runner import run_sweep
+    from nesyro.bench.store import StoreError
+    from nesyro.bench.suite import grid, parse_methods
+
+    if executor not in EXECUTORS:
+        _fail(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
+    if workers is not None and workers < 1:
+        _fail(f"--workers must be at least 1, got {workers}")
+    if not 0.0 <= faults <= 1.0:
+        _fail(f"--faults must be in [0, 1], got {faults}")
+    if not 0.0 <= noise < 1.0:
+        _fail(f"--noise must be in [0, 1), got {noise}")
+    try:
+        keys = grid(env, parse_methods(methods), levels, trials, tasks, noise)
+    except ValueError as e:
+        _fail(str(e))
+        return
+    try:
+        summary = run_sweep(
+            keys,
+            db,
+            executor=executor,
+            workers=workers,
+            address=address,
+            no_csc=no_csc,
+            fault_rate=faults,
+            retry_errors=retry_errors,
+        )
+    except (StoreError, SweepError, ValueError) as e:
+        _fail(str(e))
+        return
+    stdout.print(
+        f"{summary.ran} episodes run, {summary.skipped} already in {db}, "
+        f"{summary.errors} errors; {summary.seconds:.1f} s "
+        f"({summary.episodes_per_second:.2f} episodes/s, {summary.executor}, "
+        f"{summary.workers} workers)"
+    )
+    if summary.errors:
+        err.print(
+            f"{summary.errors} episodes ended in an error (stored with status 'error'; "
+            "see `nesyro report` or rerun with --retry-errors)"
+        )
+
+
+def report_cmd(
+    dbs: Annotated[list[str], typer.Argument(help="results databases (one or more)")],
+    out: Annotated[str, typer.Option(help="directory for report.md, tables.tex and plots")] = (
+        "report"
+    ),
+    by: Annotated[
+        str, typer.Option(help="columns splitting each method's rows (e.g. writer,csc_model,db)")
+    ] = "method",
+) -> None:
+    """Paper-style tables (Markdown and LaTeX) and plots, ours beside the paper's numbers."""
+    from nesyro.bench.report import report
+    from nesyro.bench.store import StoreError
+
+    try:
+        result = report(dbs, out, by)
+    except (StoreError, ValueError) as e:
+        _fail(str(e))
+        return
+    stdout.print(f"{result.episodes} episodes → {result.markdown}, {result.latex}")
+    for p in result.plots:
+        stdout.print(f"  {p}")

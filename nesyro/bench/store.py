@@ -1,0 +1,359 @@
+"""Sweep results in SQLite: one row per episode, written in one transaction each.
+
+Why SQLite: a sweep is killed and resumed, several databases are compared in one report, and
+rows are filtered by any column; a single file with atomic commits (WAL) does all of that
+with the standard library. The schema is versioned in a ``meta`` table; a database written by
+a newer schema is refused rather than misread.
+
+``csc_model`` is stored as ``''`` when no CSC model was used: SQLite treats NULLs as distinct
+in a UNIQUE constraint, which would let the same episode be stored twice. :meth:`Store.rows`
+gives it back as ``None``.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+import zlib
+from collections.abc import Collection, Iterable, Iterator, Mapping
+from contextlib import closing, contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from nesyro.bench.suite import EpisodeKey
+
+SCHEMA_VERSION = 1
+
+#: Column name → SQL type, in table order (``id`` first, not listed).
+COLUMNS: dict[str, str] = {
+    "method": "TEXT NOT NULL",
+    "env": "TEXT NOT NULL",
+    "task": "TEXT NOT NULL",
+    "task_type": "TEXT NOT NULL",
+    "level": "TEXT NOT NULL",
+    "seed": "INTEGER NOT NULL",
+    "noise": "REAL NOT NULL",
+    "writer": "TEXT NOT NULL",
+    "csc_model": "TEXT NOT NULL",
+    "epsilon": "REAL",
+    "sr": "INTEGER NOT NULL",
+    "gc": "REAL NOT NULL",
+    "ia": "INTEGER",
+    "probes": "INTEGER",
+    "llm_calls": "INTEGER",
+    "prompt_tokens": "INTEGER",
+    "completion_tokens": "INTEGER",
+    "csc_calls": "INTEGER",
+    "planner_calls": "INTEGER",
+    "z3_checks": "INTEGER",
+    "writer_s": "REAL",
+    "z3_s": "REAL",
+    "planner_s": "REAL",
+    "csc_s": "REAL",
+    "env_s": "REAL",
+    "wall_seconds": "REAL",
+    "status": "TEXT NOT NULL CHECK (status IN ('ok', 'error'))",
+    "error": "TEXT NOT NULL",
+    "trace": "BLOB",
+    "created": "REAL NOT NULL",
+}
+UNIQUE = ("method", "env", "task", "level", "seed", "noise", "writer", "csc_model")
+#: Seconds per part of an episode: the trace's ``costs.seconds`` keys mapped to columns.
+PARTS = ("writer", "z3", "planner", "csc", "env")
+TIMING_COLUMNS = (*(f"{p}_s" for p in PARTS), "wall_seconds", "created")
+COST_COLUMNS = (
+    "llm_calls",
+    "prompt_tokens",
+    "completion_tokens",
+    "csc_calls",
+    "planner_calls",
+    "z3_checks",
+)
+
+
+class StoreError(Exception):
+    """The file is not a results database this version can read; the message says why."""
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """What a worker sends back: the trace JSON, or no trace and the error that stopped it.
+
+    The writer and CSC model are reported by the worker that ran the episode, so the stored
+    row says what actually produced it.
+    """
+
+    key: EpisodeKey
+    task_type: str
+    writer: str
+    csc_model: str | None
+    epsilon: float | None
+    status: str  # ok | error
+    error: str = ""
+    trace: Mapping[str, Any] | None = None
+    wall_seconds: float = 0.0
+
+    @property
+    def sr(self) -> int:
+        return int(bool(self.trace and self.trace.get("success")))
+
+
+def encode_trace(trace: Mapping[str, Any]) -> bytes:
+    return zlib.compress(json.dumps(trace, sort_keys=True).encode("utf-8"), 6)
+
+
+def decode_trace(blob: bytes | None) -> dict[str, Any] | None:
+    return None if blob is None else json.loads(zlib.decompress(blob).decode("utf-8"))
+
+
+def result_row(result: EpisodeResult) -> dict[str, Any]:
+    """The column values of one result (errors without a trace count as SR 0, GC 0)."""
+    k, t = result.key, result.trace
+    costs: Mapping[str, Any] = (t or {}).get("costs", {}) or {}
+    seconds: Mapping[str, float] = costs.get("seconds", {}) or {}
+    row: dict[str, Any] = {
+        "method": k.method,
+        "env": k.env,
+        "task": k.task,
+        "task_type": result.task_type,
+        "level": k.level,
+        "seed": int(k.seed),
+        "noise": float(k.noise),
+        "writer": result.writer,
+        "csc_model": result.csc_model or "",
+        "epsilon": result.epsilon,
+        "sr": result.sr,
+        "gc": float(t.get("gc", 0.0)) if t else 0.0,
+        "ia": int(t["irreversible_actions"]) if t else None,
+        "probes": int(t["probes_executed"]) if t else None,
+        **{c: (int(costs.get(c, 0)) if t else None) for c in COST_COLUMNS},
+        **{f"{p}_s": (float(seconds.get(p, 0.0)) if t else None) for p in PARTS},
+        "wall_seconds": float(t.get("wall_seconds", result.wall_seconds))
+        if t
+        else result.wall_seconds,
+        "status": result.status,
+        "error": result.error,
+        "trace": encode_trace(t) if t is not None else None,
+        "created": time.time(),
+    }
+    return row
+
+
+class Store:
+    """One results database. ``readonly`` opens an existing file for reporting only."""
+
+    def __init__(self, path: str | Path, *, readonly: bool = False, timeout: float = 30.0):
+        self.path = Path(path)
+        self.readonly = readonly
+        if readonly and not self.path.is_file():
+            raise StoreError(f"{self.path}: no such results database")
+        try:
+            if readonly:
+                uri = f"{self.path.resolve().as_uri()}?mode=ro"
+                self._db = sqlite3.connect(uri, uri=True, timeout=timeout)
+            else:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self._db = sqlite3.connect(self.path, timeout=timeout)
+            self._db.row_factory = sqlite3.Row
+            self._db.execute(f"PRAGMA busy_timeout = {int(timeout * 1000)}")
+            self._open()
+        except sqlite3.DatabaseError as e:
+            raise StoreError(f"{self.path}: not a readable results database ({e})") from None
+
+    # -- schema --------------------------------------------------------------------------
+    def _open(self) -> None:
+        tables = {r[0] for r in self._db.execute("SELECT name FROM sqlite_master")}
+        if "meta" not in tables:
+            if tables - {"sqlite_sequence"}:
+                raise StoreError(
+                    f"{self.path}: a SQLite database but not a nesyro results database "
+                    f"(tables: {', '.join(sorted(tables))})"
+                )
+            if self.readonly:
+                raise StoreError(f"{self.path}: empty database, no results in it")
+            self._create()
+            return
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        version = int(row[0]) if row else 0
+        if version > SCHEMA_VERSION:
+            raise StoreError(
+                f"{self.path} has results schema version {version}, newer than this nesyro "
+                f"reads ({SCHEMA_VERSION}); upgrade nesyro to read it"
+            )
+        if version < 1:
+            raise StoreError(f"{self.path}: results schema version missing or invalid")
+        if not self.readonly:
+            self._db.execute("PRAGMA journal_mode = WAL")
+
+    def _create(self) -> None:
+        self._db.execute("PRAGMA journal_mode = WAL")
+        cols = ",\n  ".join(f"{name} {sql}" for name, sql in COLUMNS.items())
+        with self._tx() as db:
+            db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+            db.execute(
+                "INSERT INTO meta (key, value) VALUES ('schema_version', ?), ('created', ?)",
+                (str(SCHEMA_VERSION), str(time.time())),
+            )
+            db.execute(
+                f"CREATE TABLE episodes (\n  id INTEGER PRIMARY KEY,\n  {cols},\n"
+                f"  UNIQUE ({', '.join(UNIQUE)})\n)"
+            )
+            db.execute("CREATE INDEX episodes_method ON episodes (method, env, task_type)")
+
+    @contextmanager
+    def _tx(self) -> Iterator[sqlite3.Connection]:
+        """One explicit transaction: committed whole or not at all (a kill leaves no half)."""
+        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            yield self._db
+        except BaseException:
+            self._db.rollback()
+            raise
+        self._db.commit()
+
+    @property
+    def schema_version(self) -> int:
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
+        return int(row[0])
+
+    # -- writing -------------------------------------------------------------------------
+    def add(self, result: EpisodeResult) -> bool:
+        """Store one episode in its own transaction; False if that row already exists."""
+        row = result_row(result)
+        names = ", ".join(row)
+        marks = ", ".join("?" for _ in row)
+        with self._tx() as db:
+            cur = db.execute(
+                f"INSERT INTO episodes ({names}) VALUES ({marks}) ON CONFLICT DO NOTHING",
+                tuple(row.values()),
+            )
+            return cur.rowcount == 1
+
+    def delete_errors(self, keys: Iterable[EpisodeKey] | None = None) -> int:
+        """Drop error rows (of these keys, or all) so a resumed sweep runs them again."""
+        with self._tx() as db:
+            if keys is None:
+                return db.execute("DELETE FROM episodes WHERE status = 'error'").rowcount
+            n = 0
+            for k in keys:
+                n += db.execute(
+                    "DELETE FROM episodes WHERE status = 'error' AND method = ? AND env = ? "
+                    "AND task = ? AND level = ? AND seed = ? AND noise = ?",
+                    (k.method, k.env, k.task, k.level, k.seed, k.noise),
+                ).rowcount
+            return n
+
+    # -- reading -------------------------------------------------------------------------
+    def done_keys(
+        self, identity: Mapping[str, tuple[str, str | None]] | None = None
+    ) -> set[EpisodeKey]:
+        """Keys with a stored row, for resuming.
+
+        ``identity`` maps a method to the (writer, csc_model) its rows must have, so a sweep
+        with another writer or CSC model into the same file is not mistaken for done; methods
+        it does not name have no rows done. Without it, any row counts.
+        """
+        sql = "SELECT method, env, task, level, seed, noise, writer, csc_model FROM episodes"
+        out: set[EpisodeKey] = set()
+        for r in self._db.execute(sql):
+            if identity is not None:
+                want = identity.get(r["method"])
+                if want is None or (r["writer"], r["csc_model"]) != (want[0], want[1] or ""):
+                    continue
+            out.add(EpisodeKey(r["method"], r["env"], r["task"], r["level"], r["seed"], r["noise"]))
+        return out
+
+    def rows(
+        self,
+        filters: Mapping[str, Any] | None = None,
+        *,
+        with_trace: bool = False,
+    ) -> list[dict[str, Any]]:
+        """Rows as dicts, filtered by column (a value, or a collection of accepted values).
+
+        ``with_trace`` decodes the stored trace JSON into ``row["trace"]``; otherwise the
+        column is left out, which keeps reports over large sweeps light.
+        """
+        cols = ["id", *(c for c in COLUMNS if with_trace or c != "trace")]
+        where, args = _where(filters or {})
+        sql = f"SELECT {', '.join(cols)} FROM episodes{where} ORDER BY id"
+        out = []
+        for r in self._db.execute(sql, args):
+            d = dict(r)
+            d["csc_model"] = d["csc_model"] or None
+            if with_trace:
+                d["trace"] = decode_trace(d["trace"])
+            out.append(d)
+        return out
+
+    def count(self) -> int:
+        return int(self._db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+
+    def close(self) -> None:
+        self._db.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _where(filters: Mapping[str, Any]) -> tuple[str, list[Any]]:
+    clauses, args = [], []
+    for col, want in filters.items():
+        if col not in COLUMNS and col != "id":
+            raise ValueError(f"unknown column {col!r}; columns are: {', '.join(COLUMNS)}")
+        values = (
+            list(want) if isinstance(want, Collection) and not isinstance(want, str) else [want]
+        )
+        if col == "csc_model":
+            values = [v or "" for v in values]
+        if not values:
+            clauses.append("0")
+            continue
+        clauses.append(f"{col} IN ({', '.join('?' for _ in values)})")
+        args.extend(values)
+    return (" WHERE " + " AND ".join(clauses) if clauses else ""), args
+
+
+def rows_from(
+    paths: Iterable[str | Path],
+    filters: Mapping[str, Any] | None = None,
+    *,
+    with_trace: bool = False,
+) -> list[dict[str, Any]]:
+    """Rows of several databases, each tagged with ``db`` (its file name) for grouping."""
+    out: list[dict[str, Any]] = []
+    for path in paths:
+        with closing(Store(path, readonly=True)) as store:
+            for row in store.rows(filters, with_trace=with_trace):
+                row["db"] = str(path)
+                out.append(row)
+    return out
+
+
+def comparable(row: Mapping[str, Any]) -> dict[str, Any]:
+    """A row without what legitimately differs between identical runs: ids and timings.
+
+    Used to check that executors and resumed sweeps give the same results.
+    """
+    out = {k: v for k, v in row.items() if k not in (*TIMING_COLUMNS, "id", "db")}
+    trace = out.get("trace")
+    if isinstance(trace, bytes):
+        trace = decode_trace(trace)
+    if isinstance(trace, dict):
+        out["trace"] = _strip_timings(trace)
+    return out
+
+
+def _strip_timings(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {
+            k: _strip_timings(v) for k, v in value.items() if k not in ("seconds", "wall_seconds")
+        }
+    if isinstance(value, list):
+        return [_strip_timings(v) for v in value]
+    return value

@@ -1,0 +1,55 @@
+"""NeSyRo with the real embedded CSC model (Gemma 3 270M through llama.cpp)."""
+
+from __future__ import annotations
+
+import pytest
+
+pytest.importorskip("llama_cpp")
+
+from nesyro.agent.build import default_csc, make_agent  # noqa: E402
+from nesyro.agent.pipeline import NeSyRoConfig  # noqa: E402
+from nesyro.envs.registry import make  # noqa: E402
+from nesyro.llm.offline_writer import OfflineWriter  # noqa: E402
+from nesyro.symbolic.planner import FastDownward  # noqa: E402
+
+pytestmark = pytest.mark.csc
+
+
+@pytest.fixture(scope="module")
+def csc():
+    return default_csc()
+
+
+def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
+    fd = FastDownward()
+    agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
+                       config=NeSyRoConfig())
+    trace = agent.run(make("tabletop"), "longhorizon-die", "high", 0)
+    assert trace.status == "ok", trace.error
+    vals = [v for node in trace.root.walk() for v in node.validations]
+    assert vals and all(v.csc is not None and 0.0 < v.csc <= 1.0 for v in vals)
+    for v in vals:  # NeSyConf = CSC × LC, thresholded at ε
+        assert v.nesyconf == pytest.approx(v.csc * (v.lc if v.lc is not None else 1))
+        assert v.passed == (v.nesyconf >= v.epsilon) or "nothing unknown" in v.feedback
+    assert trace.costs.csc_calls == len(vals)
+    assert trace.probes_executed >= 1 and trace.irreversible_actions == 0 and trace.success
+    assert trace.csc_model and "gemma" in trace.csc_model
+
+
+def test_policy_prefix_is_shared_by_the_skills_of_a_pass(csc) -> None:
+    env = make("tabletop")
+    obs, instruction, _ = env.reset(0, {"task": "longhorizon-die", "level": "complete"})
+    from nesyro.symbolic.belief import History
+    from nesyro.symbolic.calls import SkillCall
+
+    belief = History().add(obs).belief()
+    calls = [SkillCall("open_drawer", ("drawer_top",)), SkillCall("pick", ("die_1", "table"))]
+    prefix = csc.policy_prefix(env.domain, env.objects, belief, instruction, calls)
+    assert "Demo 1:" in prefix and instruction in prefix and "die_1" in prefix
+    before = csc.scorer.evaluated_tokens
+    csc.score(prefix, calls[0])
+    cold = csc.scorer.evaluated_tokens - before
+    before = csc.scorer.evaluated_tokens
+    csc.score(prefix, calls[1])
+    warm = csc.scorer.evaluated_tokens - before
+    assert warm < cold / 10  # the second skill evaluates only its own tokens
