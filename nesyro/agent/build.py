@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from nesyro.agent.baselines import AutoGen, CodeAsPolicies, CodeSift, LLMPlanner, _Baseline
 from nesyro.agent.csc import CommonSenseConfidence
-from nesyro.agent.pipeline import CodeAsPolicies, Event, NeSyRo, NeSyRoConfig
+from nesyro.agent.pipeline import Event, NeSyRo, NeSyRoConfig
 from nesyro.llm.writer import CodeWriter
 from nesyro.symbolic.planner import FastDownward
 
@@ -13,6 +14,9 @@ METHODS = {
     "nesyro": "NeSyRo: verification + LC/CSC validation + safe probes",
     "cap": "Code as Policies: generate once, execute as written",
     "lemur": "CaP w/ Lemur: NeSyRo's Z3 verification loop only, no validation",
+    "codesift": "CaP w/ CodeSift: pylint, effect summary, semantic match, refinement",
+    "llm-planner": "LLM-Planner: re-plan after a failed action, executed prefix frozen",
+    "autogen": "AutoGen: re-planning with a critic reviewing each plan against the observation",
     "nesyro-no-lc": "NeSyRo without Logic Confidence (CSC only)",
     "nesyro-no-csc": "NeSyRo without Common Sense Confidence (LC only)",
     "nesyro-complete": "NeSyRo-Complete: plans on the hidden truth (upper bound)",
@@ -46,9 +50,11 @@ def make_agent(
     csc: CommonSenseConfidence | None,
     config: NeSyRoConfig = NeSyRoConfig(),
     on_event: Event | None = None,
-) -> NeSyRo | CodeAsPolicies:
-    if method == "cap":
-        return CodeAsPolicies(writer, planner, on_event)
+) -> NeSyRo | _Baseline:
+    baselines = {"cap": CodeAsPolicies, "codesift": CodeSift, "llm-planner": LLMPlanner,
+                 "autogen": AutoGen}
+    if method in baselines:
+        return baselines[method](writer, planner, on_event)
     variants = {
         "nesyro": config,
         "lemur": replace(config, use_lc=False, use_csc=False),

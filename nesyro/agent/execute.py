@@ -16,6 +16,10 @@ from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall
 
 
+class StepFailed(RuntimeError):
+    """Raised inside the sandbox to stop at the first failed step."""
+
+
 @dataclass
 class Execution:
     history: History
@@ -33,7 +37,9 @@ def execute(
     on_step: Callable[[ExecutedStep], None] | None = None,
     max_steps: int = 100,
     time_limit_s: float = 30.0,
+    stop_on_failure: bool = False,
 ) -> Execution:
+    """``stop_on_failure``: a failed step ends the run (re-planning baselines take over)."""
     steps: list[ExecutedStep] = []
     state = {"history": history}
     names = tuple(allowed) if allowed is not None else env.domain.skill_names
@@ -52,6 +58,8 @@ def execute(
             steps.append(step)
             if on_step:
                 on_step(step)
+            if stop_on_failure and not step.success:
+                raise StepFailed(obs.message)
             return obs.message
 
         return call

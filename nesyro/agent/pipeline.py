@@ -82,6 +82,51 @@ class _Run:
     tried: set[tuple[Atom, ...]] = field(default_factory=set)
 
 
+def start_episode(
+    env: Environment,
+    task: str,
+    level: Level | str,
+    seed: int,
+    noise: float,
+    method: str,
+    writer: CodeWriter,
+    csc_model: str | None,
+    epsilon: float | None,
+    emit: Event,
+) -> tuple[_Run, float]:
+    """RunTask's start, shared by every method: reset, open the trace, fold o_0."""
+    t0 = time.perf_counter()
+    getattr(writer, "start_episode", lambda: None)()
+    obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
+    trace = EpisodeTrace(
+        method,
+        env.name,
+        info["task"],
+        info["task_type"],
+        info["level"],
+        seed,
+        instruction,
+        writer.name,
+        csc_model,
+        epsilon,
+        noise,
+    )
+    run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
+    emit("episode", {"trace": trace, "hidden": info["hidden"]})
+    return run, t0
+
+
+def finish_episode(run: _Run, t0: float, emit: Event) -> EpisodeTrace:
+    """The metrics come from the environment's ground truth, never from the agent."""
+    trace, env = run.trace, run.env
+    trace.goal_conditions = list(env.goal_conditions())
+    trace.success = env.success()
+    trace.irreversible_actions = env.irreversible_actions
+    trace.wall_seconds = time.perf_counter() - t0
+    emit("done", {"trace": trace})
+    return trace
+
+
 class NeSyRo:
     method = "nesyro"
 
@@ -103,36 +148,26 @@ class NeSyRo:
     def run(
         self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
     ) -> EpisodeTrace:
-        t0 = time.perf_counter()
-        obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
-        trace = EpisodeTrace(
-            self.method,
-            env.name,
-            info["task"],
-            info["task_type"],
-            info["level"],
+        run, t0 = start_episode(
+            env,
+            task,
+            level,
             seed,
-            instruction,
-            self.writer.name,
+            noise,
+            self.method,
+            self.writer,
             self.csc.name if self.csc else None,
             self.config.epsilon,
-            noise,
+            self._emit,
         )
-        run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
-        self._emit("episode", {"trace": trace, "hidden": info["hidden"]})
         try:
-            root = self.ground(run, instruction, None, probe=False, depth=0)
-            trace.root = root
+            root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)
+            run.trace.root = root
             if root.status == "grounded":
                 self._execute(run, root, probe=False)
         except Exception as e:
-            trace.status, trace.error = "error", f"{type(e).__name__}: {e}"
-        trace.goal_conditions = list(env.goal_conditions())
-        trace.success = env.success()
-        trace.irreversible_actions = env.irreversible_actions
-        trace.wall_seconds = time.perf_counter() - t0
-        self._emit("done", {"trace": trace})
-        return trace
+            run.trace.status, run.trace.error = "error", f"{type(e).__name__}: {e}"
+        return finish_episode(run, t0, self._emit)
 
     # -- NeSyRo(g, o≤t, D, E, ε, k) ------------------------------------------------------
     def ground(
@@ -377,7 +412,8 @@ class NeSyRo:
             "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}
         )
 
-    def _execute(self, run: _Run, node: PolicyNode, *, probe: bool) -> None:
+    def _execute(self, run: _Run, node: PolicyNode, *, probe: bool,
+                 stop_on_failure: bool = False) -> None:
         def on_step(step: ExecutedStep) -> None:
             self._emit("step", {"step": step})
 
@@ -389,9 +425,10 @@ class NeSyRo:
                 probe=probe,
                 allowed=self._domain(run, probe).skill_names,
                 on_step=on_step,
+                stop_on_failure=stop_on_failure,
             )
         run.history = ex.history
-        node.executed = ex.steps
+        node.executed = [*node.executed, *ex.steps]
         run.trace.trajectory.extend(ex.steps)
         if probe:
             run.trace.probes_executed += len(ex.steps)
@@ -451,73 +488,3 @@ def _exploration_knowledge(domain: Domain) -> str:
         else:
             lines.append(f"{s.signature()} makes {', '.join(map(str, s.effects))}")
     return "; ".join(lines)
-
-
-class CodeAsPolicies:
-    """CaP: the Code Generator Prompt once (frozen length 0), executed as written."""
-
-    method = "cap"
-
-    def __init__(
-        self, writer: CodeWriter, planner: FastDownward, on_event: Event | None = None
-    ) -> None:
-        self.inner = NeSyRo(
-            writer, planner, None, NeSyRoConfig(use_lc=False, use_csc=False), on_event
-        )
-
-    def run(
-        self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
-    ) -> EpisodeTrace:
-        inner = self.inner
-        t0 = time.perf_counter()
-        obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
-        trace = EpisodeTrace(
-            self.method,
-            env.name,
-            info["task"],
-            info["task_type"],
-            info["level"],
-            seed,
-            instruction,
-            inner.writer.name,
-            None,
-            None,
-            noise,
-        )
-        run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
-        inner._emit("episode", {"trace": trace, "hidden": info["hidden"]})
-        node = PolicyNode("main", instruction, 0)
-        trace.root = node
-        domain = env.domain
-        belief = run.history.belief()
-        request = WriteRequest(
-            instruction=instruction,
-            domain=domain,
-            objects=run.objects,
-            belief=belief,
-            prompt=inner._prompt(run, domain, instruction, belief, (), "", ""),
-        )
-        try:
-            with trace.costs.timed("writer"):
-                result = inner.writer.write(request)
-            trace.costs.llm_calls += 1
-            trace.costs.prompt_tokens += result.prompt_tokens
-            trace.costs.completion_tokens += result.completion_tokens
-            node.rounds.append(
-                VerificationRound(
-                    0, result.code, result.spec_json, True, "(not verified)", result.writer, 0
-                )
-            )
-            node.code, node.status = result.code, "generated"
-            inner._emit("round", {"node": node})
-            inner._execute(run, node, probe=False)
-        except WriterError as e:
-            node.status, node.reason = "verification_failed", str(e)
-        except Exception as e:
-            trace.status, trace.error = "error", f"{type(e).__name__}: {e}"
-        trace.goal_conditions = list(env.goal_conditions())
-        trace.success = env.success()
-        trace.irreversible_actions = env.irreversible_actions
-        trace.wall_seconds = time.perf_counter() - t0
-        inner._emit("done", {"trace": trace})
-        return trace
