@@ -30,6 +30,7 @@ from nesyro.agent.trace import (
 )
 from nesyro.agent.validation import (
     ProbeGoal,
+    knowledge_gaps,
     logic_confidence,
     make_probe_goal,
     progress,
@@ -79,7 +80,7 @@ class _Run:
     objects: tuple[Obj, ...]
     positions: dict[str, Sequence[float]]
     probes_used: int = 0
-    tried: set[tuple[Atom, ...]] = field(default_factory=set)
+    tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
 
 
 def start_episode(
@@ -209,16 +210,16 @@ class NeSyRo:
                     ),
                 )
                 return node
-            if probe_goal.targets in run.tried:
+            if run.tried.get(probe_goal.targets, 0) >= 2:
                 node.status, node.reason = (
                     "ungrounded",
                     (
-                        f"a probe for {', '.join(map(str, probe_goal.targets))} already ran and "
+                        f"probes for {', '.join(map(str, probe_goal.targets))} ran twice and "
                         "did not resolve it"
                     ),
                 )
                 return node
-            run.tried.add(probe_goal.targets)
+            run.tried[probe_goal.targets] = run.tried.get(probe_goal.targets, 0) + 1
             run.probes_used += 1
             child = self.ground(run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1)
             node.probes.append((n, child))
@@ -299,6 +300,8 @@ class NeSyRo:
             problem, spec, calls = self._check(
                 run, domain, arities, names, belief, result.code, result.spec_json, frozen
             )
+            if problem is None and probe and hint:
+                problem = knowledge_gaps(domain, run.objects, belief, calls, hint)
             node.rounds.append(
                 VerificationRound(
                     attempt,

@@ -200,6 +200,26 @@ def make_probe_goal(domain: Domain, unknown: Sequence[Atom]) -> ProbeGoal | None
     return ProbeGoal("; ".join(texts), tuple(items), tuple(targets))
 
 
+def knowledge_gaps(domain: Domain, objects: Sequence[Obj], belief: Belief,
+                   calls: Sequence[SkillCall], goal: Sequence[GoalItem]) -> str | None:
+    """Verification of a probe against its knowledge goal: does the code sense every atom it
+    must find out and achieve every atom it must make true? T_spec cannot state "know whether",
+    so this check stands beside Z3's for probes."""
+    sensed: set[Atom] = set()
+    for call in calls:
+        try:
+            g = domain.ground(call.skill, call.args, objects)
+        except DomainError:
+            continue
+        sensed |= set(g.senses)
+        belief = belief.assume(g.effects)
+    gaps = [f"it never observes {g.atom}" for g in goal
+            if isinstance(g, Know) and g.atom not in sensed]
+    gaps += [f"it does not make {g} hold" for g in goal
+             if isinstance(g, GLit) and not belief.knows(g)]
+    return ("the probe does not reach its goal: " + "; ".join(gaps)) if gaps else None
+
+
 def relevant_unknowns(
     domain: Domain, objects: Sequence[Obj], belief: Belief, call: SkillCall
 ) -> tuple[Atom, ...]:
