@@ -150,3 +150,17 @@ def test_probe_budget_bounds_recursion(fd):
     assert trace.status == "ok" and trace.probes_executed == 0
     if trace.root.status != "grounded":
         assert "probe limit" in trace.root.reason
+
+
+def test_a_probe_that_observes_the_wrong_object_is_sent_back(fd):
+    env = make("tabletop")
+    for seed in range(20):
+        writer = FaultInjector(OfflineWriter(fd), rate=1.0, seed=seed, kinds=("wrong_argument",))
+        trace = agent("nesyro", fd, writer=writer).run(env, "relocation-trash", "high", seed)
+        probes = [child for node in trace.root.walk() for _, child in node.probes]
+        rejected = [r for p in probes for r in p.rounds
+                    if not r.ok and "never observes" in r.feedback]
+        if rejected:
+            assert trace.success and trace.irreversible_actions == 0
+            return
+    pytest.fail("no probe was written with a wrong argument")
