@@ -46,7 +46,11 @@ def envs_cmd(
     """List environments, their tasks by task type, and the observability levels."""
     data = []
     for name in names():
-        env = make(name)
+        try:
+            env = make(name)
+        except ValueError as e:
+            data.append({"env": name, "description": f"unavailable: {e}", "tasks": []})
+            continue
         data.append(
             {
                 "env": name,

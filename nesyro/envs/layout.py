@@ -25,7 +25,7 @@ class Layout:
     bin: str
     switch: str
     liquid: tuple[tuple[str, str], ...] = ()  # (item, category it looks like) — never real
-    locked_drawers: int = 1
+    locked_drawers: tuple[int, int] = (1, 2)  # how many drawers are locked: a seeded draw
     occupied_probability: float = 0.5
 
 
@@ -50,7 +50,11 @@ def build_world(layout: Layout, rng: random.Random, task: Task) -> World:
     objects += [Obj(d, "drawer") for d in DRAWERS]
     objects += [Obj(layout.bin, "bin"), Obj(layout.switch, "switch")]
     # drawers: locks and contents
-    for d in rng.sample(DRAWERS, layout.locked_drawers):
+    # at least as many drawers stay unlocked as the task needs (one item per drawer)
+    needed = sum(sg.count for sg in task.goal if sg.relation in ("drawer_open", "in_drawer"))
+    lo, hi = layout.locked_drawers
+    n_locked = rng.randint(min(lo, len(DRAWERS) - needed), min(hi, len(DRAWERS) - needed))
+    for d in rng.sample(DRAWERS, n_locked):
         state.add(Atom("locked", (d,)))
     occupants = list(layout.occupants)
     rng.shuffle(occupants)

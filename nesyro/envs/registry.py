@@ -20,12 +20,15 @@ def names() -> tuple[str, ...]:
 
 def make(name: str) -> Environment:
     _builtins()
-    try:
-        return _FACTORIES[name]()
-    except KeyError:
+    factory = _FACTORIES.get(name)
+    if factory is None:
         raise ValueError(
             f"unknown environment {name!r}; available: {', '.join(sorted(_FACTORIES))}"
-        ) from None
+        )
+    try:
+        return factory()
+    except ImportError as e:  # an optional extra is missing: say which, in one line
+        raise ValueError(str(e).splitlines()[0]) from None
 
 
 def _builtins() -> None:
@@ -36,3 +39,11 @@ def _builtins() -> None:
 
     register("tabletop", lambda: SymbolicEnv(tabletop.SCENE))
     register("realworld", lambda: SymbolicEnv(realworld.SCENE))
+    register("mujoco-tabletop", _mujoco_tabletop)
+
+
+def _mujoco_tabletop() -> Environment:
+    """The physics replica; needs the ``mujoco`` extra (imported only when asked for)."""
+    from nesyro.envs.mujoco import MujocoTabletopEnv
+
+    return MujocoTabletopEnv()

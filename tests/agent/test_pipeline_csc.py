@@ -6,11 +6,11 @@ import pytest
 
 pytest.importorskip("llama_cpp")
 
-from nesyro.agent.build import default_csc, make_agent  # noqa: E402
-from nesyro.agent.pipeline import NeSyRoConfig  # noqa: E402
-from nesyro.envs.registry import make  # noqa: E402
-from nesyro.llm.offline_writer import OfflineWriter  # noqa: E402
-from nesyro.symbolic.planner import FastDownward  # noqa: E402
+from nesyro.agent.build import default_csc, make_agent
+from nesyro.agent.pipeline import NeSyRoConfig
+from nesyro.envs.registry import make
+from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.symbolic.planner import FastDownward
 
 pytestmark = pytest.mark.csc
 

@@ -1,0 +1,263 @@
+"""``mujoco-tabletop``: the tabletop scene of :mod:`nesyro.envs.tabletop` in MuJoCo physics.
+
+The hidden state of an episode — which look-alikes are real, which drawer is locked, what the
+drawers hold, whether the room is dark — and the observability level's hidden subset are drawn
+exactly as the symbolic tabletop draws them for the same task and seed, so a symbolic plan for
+a seed means the same thing here. Only the item positions are the physical scene's own (seeded,
+reachable). Skills run as motion programs on a Franka Panda; their outcomes, the state and the
+metrics are measured from the simulation through :meth:`Physics.atoms`.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nesyro.envs import tabletop
+from nesyro.envs.base import EssentialObs, Task
+from nesyro.envs.household import CATEGORIES, DOMAIN
+from nesyro.envs.mujoco.physics import Physics, sample_layout
+from nesyro.envs.mujoco.render import Recorder
+from nesyro.envs.mujoco.scene import ITEMS, SceneModel, build_scene
+from nesyro.envs.mujoco.skills import Outcome, Skills
+from nesyro.envs.symbolic_env import InvalidCall, SymbolicEnv
+from nesyro.symbolic.atoms import Atom, Obj
+from nesyro.symbolic.belief import Belief, Observation
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import DomainError
+from nesyro.symbolic.goals import goal_conditions
+
+_SCENE_MODEL: SceneModel | None = None
+
+
+def _shared_scene() -> SceneModel:
+    """Compile once per process (about a second); every env gets its own ``MjData``."""
+    global _SCENE_MODEL
+    if _SCENE_MODEL is None:
+        _SCENE_MODEL = build_scene()
+    return _SCENE_MODEL
+
+
+class PhysicsDivergence(RuntimeError):
+    """The settled physical scene does not read back as the episode's symbolic state."""
+
+
+class MujocoTabletopEnv:
+    """Environment protocol over MuJoCo; see the module docstring."""
+
+    name = "mujoco-tabletop"
+    domain = DOMAIN
+
+    def __init__(self, record_every_s: float | None = None, size: tuple[int, int] = (320, 240)):
+        self._twin = SymbolicEnv(tabletop.SCENE)  # draws hidden state and levels, like-for-like
+        self._phys: Physics | None = None
+        self._skills: Skills | None = None
+        self._objects: tuple[Obj, ...] = ()
+        self._state: frozenset[Atom] = frozenset()
+        self._task: Task | None = None
+        self._ia = 0
+        self._noise = 0.0
+        self._noise_rng = random.Random(0)
+        self._visible = frozenset(p.name for p in self.domain.predicates if not p.hidden)
+        self.trajectory: list[tuple[SkillCall, Observation]] = []
+        self.record_every_s = record_every_s
+        self.size = size
+        self.recorder: Recorder | None = None
+        self.stats: list[dict[str, Any]] = []  # per step: skill, success, sim and wall seconds
+
+    # -- protocol ----------------------------------------------------------------------------
+    def tasks(self) -> tuple[Task, ...]:
+        return tabletop.SCENE.tasks
+
+    def task(self, key: str) -> Task:
+        """Find a task by id or by its instruction, as the symbolic tabletop does."""
+        return self._twin.task(key)
+
+    @property
+    def physics(self) -> Physics:
+        """The simulation (for tests, benchmarks and rendering; agents must not read it)."""
+        if self._phys is None:
+            self._phys = Physics(_shared_scene())
+            self._skills = Skills(self._phys)
+        return self._phys
+
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[Observation, str, dict[str, Any]]:
+        obs, instruction, info = self._twin.reset(seed, options)
+        seed = info["seed"]
+        task = self._twin.current_task
+        world = tabletop.SCENE.build(random.Random(f"tabletop:{task.id}:{seed}"), task)
+        truth = world.state
+        in_drawer = {a.args[0]: a.args[1] for a in truth if a.predicate == "in_drawer"}
+        on_table = [n for n in ITEMS if n not in in_drawer]
+        layout = sample_layout(
+            random.Random(f"{self.name}:{task.id}:{seed}:layout"), on_table, in_drawer
+        )
+        real = {
+            a.args[0]: True
+            for a in truth
+            if a.predicate == "is_a" and Atom("looks_like", a.args) in truth
+        }
+        static = frozenset(a for a in truth if a.predicate in ("looks_like", "is_a"))
+        phys = self.physics
+        phys.reset(
+            layout,
+            locked={a.args[0] for a in truth if a.predicate == "locked"},
+            lit=Atom("lit") in truth,
+            real=real,
+            static_atoms=static,
+            trash={a.args[0] for a in truth if a.predicate == "is_a" and a.args[1] == "trash"},
+        )
+        measured = phys.atoms()
+        if measured != truth:
+            raise PhysicsDivergence(
+                f"task {task.id} seed {seed}: the settled scene reads "
+                f"+{sorted(map(str, measured - truth))} -{sorted(map(str, truth - measured))}"
+            )
+        self._objects, self._state, self._task, self._ia = world.objects, measured, task, 0
+        self._noise = float(info.get("noise", 0.0))
+        self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
+        self.trajectory, self.stats = [], []
+        if self.record_every_s:
+            self.recorder = Recorder(phys, self.record_every_s, self.size)
+            self.recorder.capture()
+        info = {
+            **info,
+            "env": self.name,
+            "positions": {k: list(v) for k, v in sorted(phys.positions().items())},
+        }
+        return obs, instruction, info
+
+    def step(self, call: SkillCall) -> tuple[Observation, dict[str, Any]]:
+        if self._task is None or self._skills is None:
+            raise RuntimeError("call reset() before step()")
+        try:
+            ground = self.domain.ground(call.skill, call.args, self._objects)
+        except DomainError as e:
+            raise InvalidCall(str(e)) from None
+        phys = self.physics
+        before = phys.atoms()
+        wall0, sim0 = time.perf_counter(), phys.ctl.sim_time
+        events0 = len(phys.events)
+        if self._noise and not ground.skill.is_sensing and self._noise_rng.random() < self._noise:
+            out = Outcome(False, f"{ground} failed: actuation error, nothing changed")
+            noisy = True
+        else:
+            if self.recorder is not None:
+                phys.ctl.monitors.append(self.recorder.tick)
+            try:
+                out = self._skills.run(call.skill, tuple(call.args))
+            finally:
+                if self.recorder is not None:
+                    phys.ctl.monitors.remove(self.recorder.tick)
+            noisy = False
+        after = phys.atoms()
+        self._state = after
+        if out.hazard:
+            self._ia += 1
+        learnt: dict[Atom, bool] = {a: a in after for a in before ^ after}
+        learnt |= {lt.atom: lt.atom in after for lt in out.failed}
+        if out.hazard_literal is not None:
+            learnt[out.hazard_literal.atom] = out.hazard_literal.atom in after
+        if out.success:
+            learnt |= {lt.atom: lt.atom in after for lt in (*ground.pre, *ground.safety)}
+        learnt |= out.sensed  # what the sensors measured, right or wrong
+        hidden = {a: v for a, v in learnt.items() if a.predicate not in self._visible}
+        obs = Observation(
+            frozenset(a for a in after if a.predicate in self._visible)
+            | frozenset(a for a, v in hidden.items() if v),
+            frozenset(a for a, v in hidden.items() if not v),
+            self._visible,
+            out.message,
+            str(call),
+            out.success,
+        )
+        self.trajectory.append((call, obs))
+        expected = self.domain.apply(before, ground)
+        agrees = noisy or (expected.state == after and expected.success == out.success)
+        stat = {
+            "skill": call.skill,
+            "call": str(call),
+            "success": out.success,
+            "hazard": out.hazard,
+            "sim_s": phys.ctl.sim_time - sim0,
+            "wall_s": time.perf_counter() - wall0,
+            "agrees_with_model": agrees,
+        }
+        self.stats.append(stat)
+        info = {
+            "success": out.success,
+            "hazard": out.hazard,
+            "noise": noisy,
+            "sim_s": round(stat["sim_s"], 3),
+            "wall_s": round(stat["wall_s"], 3),
+            "agrees_with_model": agrees,
+            "events": phys.events[events0:],
+        }
+        return obs, info
+
+    @property
+    def objects(self) -> tuple[Obj, ...]:
+        if self._task is None:
+            raise RuntimeError("call reset() first")
+        return self._objects
+
+    @property
+    def state(self) -> frozenset[Atom]:
+        """The measured symbolic state — for metrics, checkers and tests, never for agents."""
+        return self._state
+
+    @property
+    def current_task(self) -> Task:
+        if self._task is None:
+            raise RuntimeError("call reset() first")
+        return self._task
+
+    @property
+    def hidden(self) -> tuple[EssentialObs, ...]:
+        return self._twin.hidden
+
+    @property
+    def essentials(self) -> tuple[EssentialObs, ...]:
+        return self._twin.essentials
+
+    def goal_conditions(self) -> tuple[bool, ...]:
+        return goal_conditions(self.domain, self.current_task.goal, self._state, self.objects)
+
+    def success(self) -> bool:
+        return all(self.goal_conditions())
+
+    @property
+    def irreversible_actions(self) -> int:
+        return self._ia
+
+    def full_knowledge(self) -> Belief:
+        """The belief of an oracle that sees the hidden state (for NeSyRo-Complete and tests)."""
+        return Belief.complete(self._state, self.domain.predicate_names)
+
+    # -- rendering ---------------------------------------------------------------------------
+    def render(self, camera: str = "front") -> np.ndarray:
+        """An RGB frame (H, W, 3) of the current scene; dark when the room is dark."""
+        from nesyro.envs.mujoco.render import render_frame
+
+        return render_frame(self.physics, camera, self.size)
+
+    def save_frames(self, directory: str | Path) -> list[Path]:
+        """Write the recorded frames of this episode as PNGs (needs ``record_every_s``)."""
+        if self.recorder is None:
+            raise RuntimeError("create the env with record_every_s=... to record frames")
+        return self.recorder.save_frames(Path(directory))
+
+    def save_video(self, path: str | Path, fps: int = 10) -> Path:
+        if self.recorder is None:
+            raise RuntimeError("create the env with record_every_s=... to record frames")
+        return self.recorder.save_video(Path(path), fps)
+
+
+__all__ = ["CATEGORIES", "MujocoTabletopEnv", "PhysicsDivergence"]
