@@ -28,6 +28,7 @@ from nesyro.agent.pipeline import (
     NeSyRo,
     NeSyRoConfig,
     _Run,
+    charge_failed_write,
     finish_episode,
     start_episode,
 )
@@ -108,8 +109,12 @@ class _Baseline:
             ),
         )
         with run.trace.costs.timed("writer"):
-            result = self.writer.write(request)
-        run.trace.costs.llm_calls += 1
+            try:
+                result = self.writer.write(request)
+            except WriterError as e:
+                charge_failed_write(run, e)
+                raise
+        run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
         run.trace.costs.prompt_tokens += result.prompt_tokens
         run.trace.costs.completion_tokens += result.completion_tokens
         return result

@@ -7,6 +7,7 @@ from dataclasses import replace
 from nesyro.agent.baselines import AutoGen, CodeAsPolicies, CodeSift, LLMPlanner, _Baseline
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.pipeline import Event, NeSyRo, NeSyRoConfig
+from nesyro.llm.feedback import CSCFeedback
 from nesyro.llm.writer import CodeWriter
 from nesyro.symbolic.planner import FastDownward
 
@@ -50,9 +51,14 @@ def make_agent(
     csc: CommonSenseConfidence | None,
     config: NeSyRoConfig = NeSyRoConfig(),
     on_event: Event | None = None,
+    feedback: CSCFeedback | None = None,
 ) -> NeSyRo | _Baseline:
-    baselines = {"cap": CodeAsPolicies, "codesift": CodeSift, "llm-planner": LLMPlanner,
-                 "autogen": AutoGen}
+    baselines = {
+        "cap": CodeAsPolicies,
+        "codesift": CodeSift,
+        "llm-planner": LLMPlanner,
+        "autogen": AutoGen,
+    }
     if method in baselines:
         return baselines[method](writer, planner, on_event)
     variants = {
@@ -64,7 +70,7 @@ def make_agent(
     }
     if method not in variants:
         raise ValueError(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
-    agent = NeSyRo(writer, planner, csc, variants[method], on_event)
+    agent = NeSyRo(writer, planner, csc, variants[method], on_event, feedback)
     agent.method = method
     return agent
 

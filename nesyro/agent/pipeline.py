@@ -38,6 +38,7 @@ from nesyro.agent.validation import (
     spec_goal,
 )
 from nesyro.envs.base import Environment, Level
+from nesyro.llm.feedback import CSCFeedback
 from nesyro.llm.prompts import render
 from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError
 from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
@@ -117,6 +118,20 @@ def start_episode(
     return run, t0
 
 
+#: Endpoint failures end the episode as an error (status ``error``), not as a failed policy.
+FATAL_WRITER_ERRORS = ("auth", "not_found", "connection", "timeout", "missing_package")
+
+
+def charge_failed_write(run: _Run, error: WriterError) -> None:
+    """Count the tokens of a write that failed, and re-raise what no retry can mend."""
+    for attempt in getattr(error, "attempts", ()):
+        run.trace.costs.llm_calls += 1
+        run.trace.costs.prompt_tokens += getattr(attempt, "prompt_tokens", 0)
+        run.trace.costs.completion_tokens += getattr(attempt, "completion_tokens", 0)
+    if getattr(error, "kind", "") in FATAL_WRITER_ERRORS:
+        raise error
+
+
 def finish_episode(run: _Run, t0: float, emit: Event) -> EpisodeTrace:
     """The metrics come from the environment's ground truth, never from the agent."""
     trace, env = run.trace, run.env
@@ -138,7 +153,11 @@ class NeSyRo:
         csc: CommonSenseConfidence | None,
         config: NeSyRoConfig = NeSyRoConfig(),
         on_event: Event | None = None,
+        feedback: CSCFeedback | None = None,
     ) -> None:
+        """``feedback`` writes F_csc (the paper's CSC Feedback Prompt, or its symbolic twin)
+        for a skill below ε; without it the LC/CSC facts are the feedback."""
+        self.feedback = feedback
         self.writer = writer
         self.planner = planner
         self.csc = csc if config.use_csc else None
@@ -288,13 +307,14 @@ class NeSyRo:
                 with run.trace.costs.timed("writer"):
                     result = self.writer.write(request)
             except WriterError as e:
+                charge_failed_write(run, e)
                 node.rounds.append(
                     VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(frozen))
                 )
                 node.reason = str(e)
                 self._emit("round", {"node": node})
                 return None
-            run.trace.costs.llm_calls += 1
+            run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
             run.trace.costs.prompt_tokens += result.prompt_tokens
             run.trace.costs.completion_tokens += result.completion_tokens
             problem, spec, calls = self._check(
@@ -398,6 +418,10 @@ class NeSyRo:
                     f"{call}: low confidence ({conf:.2f} < {eps}); unknown: "
                     + ", ".join(map(str, missing))
                 )
+        if not passed and missing and self.feedback is not None:
+            feedback = self._csc_feedback(
+                run, goal, calls, call, belief_n, conf, csc_value, lc_value, feedback
+            )
         val = SkillValidation(
             n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback
         )
@@ -406,6 +430,45 @@ class NeSyRo:
         return val, missing
 
     # -- helpers ---------------------------------------------------------------------------
+    def _csc_feedback(
+        self,
+        run: _Run,
+        goal: str,
+        calls: Sequence[SkillCall],
+        call: SkillCall,
+        belief: Belief,
+        conf: float,
+        csc: float | None,
+        lc: int | None,
+        lc_feedback: str,
+    ) -> str:
+        from nesyro.llm.feedback import feedback_context
+
+        assert self.feedback is not None
+        domain = run.env.domain
+        demos = (
+            self.csc.demonstrations(domain, run.objects, belief, calls)
+            if self.csc is not None
+            else "(none)"
+        )
+        ctx = feedback_context(
+            domain,
+            run.objects,
+            belief,
+            call,
+            instruction=goal,
+            observation=view(domain, run.objects, belief).text(),
+            object_list=object_list(run.objects, run.positions),
+            demonstrations=demos,
+            nesyconf=conf,
+            threshold=self.config.epsilon,
+            csc=csc,
+            lc=lc,
+            lc_feedback=lc_feedback,
+        )
+        with run.trace.costs.timed("feedback"):
+            return self.feedback.feedback(ctx)
+
     def _csc_prefix(self, run: _Run, goal: str, calls: Sequence[SkillCall]) -> str:
         assert self.csc is not None
         return self.csc.policy_prefix(run.env.domain, run.objects, self._belief(run), goal, calls)
@@ -415,8 +478,9 @@ class NeSyRo:
             "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}
         )
 
-    def _execute(self, run: _Run, node: PolicyNode, *, probe: bool,
-                 stop_on_failure: bool = False) -> None:
+    def _execute(
+        self, run: _Run, node: PolicyNode, *, probe: bool, stop_on_failure: bool = False
+    ) -> None:
         def on_step(step: ExecutedStep) -> None:
             self._emit("step", {"step": step})
 

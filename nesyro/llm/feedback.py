@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 from nesyro.llm.openai_backend import LLM, Completion
-from nesyro.llm.prompts import PromptError, render
+from nesyro.llm.prompts import render
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
@@ -47,6 +47,7 @@ __all__ = [
     "codesift_review",
     "feedback_context",
     "parse_four_parts",
+    "render_feedback_prompt",
     "render_prompt",
     "spec_fields_text",
 ]
@@ -545,6 +546,3 @@ def autogen_critique(
         items = tuple(x for x in lines if x and x.lower() not in ("none", "none."))
     approve = bool(verdict and verdict.group(1).lower() == "approve") and not items
     return CriticVerdict(approve, items, text)
-
-
-__all__ += ["PromptError", "render_feedback_prompt"]

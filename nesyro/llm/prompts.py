@@ -11,7 +11,16 @@ import string
 from importlib import resources
 from pathlib import Path
 
-NAMES = ("code_generator", "csc", "csc_feedback")
+NAMES = (
+    "code_generator",
+    "csc",
+    "csc_feedback",
+    "cot_spec",
+    "probe_goal",
+    "codesift_summary",
+    "codesift_match",
+    "autogen_critic",
+)
 
 
 class PromptError(ValueError):
