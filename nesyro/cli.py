@@ -131,13 +131,24 @@ def episode_cmd(
     if as_json:
         print(json.dumps(data, indent=2))
         return
+    _print_episode(data)
+
+
+def _print_episode(data: dict[str, Any], brief: bool = False) -> None:
+    """Instruction, what the robot observes, the hidden truth and the optimal plan; ``brief``
+    leaves out the observation table (a run prints its own knowledge as it goes)."""
     out.rule(
         f"[bold]{data['env']}[/] · {data['task']} ({data['task_type']}) · level "
-        f"{data['level']} · seed {data['seed']}"
+        f"{data['level']} · seed {data['seed']} · the episode"
     )
     out.print(f"[bold]Instruction:[/] {data['instruction']}")
     out.print(f"[bold]Goal conditions:[/] {'; '.join(data['goal'])}")
-    obs = data["observation"]
+    if not brief:
+        _print_observation(data["observation"])
+    _print_truth_and_plan(data)
+
+
+def _print_observation(obs: dict[str, list[str]]) -> None:
     t = Table(title="What the robot observes", title_justify="left", show_lines=False)
     t.add_column("known true")
     t.add_column("known false (hidden predicates)")
@@ -146,6 +157,9 @@ def episode_cmd(
     for i in range(rows):
         t.add_row(*(obs[k][i] if i < len(obs[k]) else "" for k in ("true", "false", "unknown")))
     out.print(t)
+
+
+def _print_truth_and_plan(data: dict[str, Any]) -> None:
     h = Table(
         title="Hidden ground truth (the essential observations this level withholds)",
         title_justify="left",
@@ -168,6 +182,23 @@ def episode_cmd(
             out.print(f"  {i}. {step}")
 
 
+def _print_roles(roles: dict[str, dict[str, Any]]) -> None:
+    table = Table(title="LLM use by role", title_justify="left")
+    for col in ("role", "calls", "prompt tokens", "completion tokens", "seconds", "cost (USD)"):
+        table.add_column(col, justify="right")
+    for role, u in sorted(roles.items()):
+        cost = "-" if u["cost_usd"] is None else f"{u['cost_usd']:.5f}"
+        table.add_row(
+            role,
+            str(u["calls"]),
+            str(u["prompt_tokens"]),
+            str(u["completion_tokens"]),
+            f"{u['seconds']:.2f}",
+            cost,
+        )
+    out.print(table)
+
+
 @app.command("run")
 def run_cmd(
     env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
@@ -181,38 +212,136 @@ def run_cmd(
     no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
     trace: Annotated[str | None, typer.Option(help="write the whole trace as JSON here")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print only the summary")] = False,
+    video: Annotated[
+        str | None,
+        typer.Option(
+            help="record the run as a video here (physics envs only; MP4 needs "
+            "imageio-ffmpeg, else an animated GIF is written next to it)"
+        ),
+    ] = None,
+    frames: Annotated[
+        str | None,
+        typer.Option(
+            help="write the run's frames and one still per executed skill (stills/) as PNGs "
+            "into this folder (physics envs only)"
+        ),
+    ] = None,
+    llm: Annotated[
+        str | None,
+        typer.Option(help="code writer: offline (default), openai:MODEL, openai-compatible"),
+    ] = None,
+    base_url: Annotated[str | None, typer.Option(help="OpenAI-compatible endpoint .../v1")] = None,
+    model: Annotated[str | None, typer.Option(help="model name the endpoint serves")] = None,
+    csc_model: Annotated[
+        str | None,
+        typer.Option(
+            "--csc",
+            help="CSC scorer: embedded, llamacpp:PATH.gguf, hf:NAME, openai-compatible, none",
+        ),
+    ] = None,
+    record: Annotated[str | None, typer.Option(help="record every LLM call to this SQLite")] = None,
+    replay: Annotated[str | None, typer.Option(help="answer LLM calls from this SQLite")] = None,
+    max_tokens_per_episode: Annotated[int | None, typer.Option(help="LLM token cap")] = None,
+    max_llm_calls: Annotated[int | None, typer.Option(help="LLM call cap per episode")] = None,
+    config: Annotated[str | None, typer.Option(help="TOML settings; flags override it")] = None,
+    show_episode: Annotated[
+        bool,
+        typer.Option(
+            "--episode/--no-episode", help="show the hidden truth and the optimal plan first"
+        ),
+    ] = True,
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
-    from nesyro.agent.build import METHODS, default_csc, default_writer, make_agent, needs_csc
+    from nesyro.agent.build import METHODS, make_agent, needs_csc
+    from nesyro.agent.csc import CommonSenseConfidence
+    from nesyro.agent.demos import DemoRetriever
     from nesyro.agent.live import LivePrinter
     from nesyro.agent.pipeline import DEFAULT_EPSILON, NeSyRoConfig
+    from nesyro.config import resolve
+    from nesyro.llm.backends import from_settings
+    from nesyro.llm.cassette import CassetteMiss
+    from nesyro.llm.pricing import usage_by_role
     from nesyro.llm.scoring import ScorerUnavailable
+    from nesyro.llm.writer import WriterError
 
     if method not in METHODS:
         _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
     try:
         environment = make(env)
+        if (video or frames) and not hasattr(environment, "start_recording"):
+            raise ValueError(
+                f"--video and --frames need a physics environment (mujoco-tabletop): only "
+                f"physics envs render, and {env!r} is symbolic"
+            )
         Level.parse(level)
         environment.reset(seed, {"task": task, "level": level})  # validates task and level
+        if video or frames:
+            environment.start_recording(frames_dir=frames, video=video)  # type: ignore[attr-defined]
         planner = FastDownward(timeout_s=30.0)
-        writer = default_writer(planner, faults, seed)
-        csc = None
-        if needs_csc(method) and not no_csc:
-            with err.status("loading the CSC model …"):
-                csc = default_csc()
-    except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
-        _fail(str(e))
+        settings = resolve(
+            config,
+            llm=llm,
+            base_url=base_url,
+            model=model,
+            csc=csc_model,
+            record=record,
+            replay=replay,
+            max_tokens_per_episode=max_tokens_per_episode,
+            max_llm_calls=max_llm_calls,
+            epsilon=epsilon,
+        )
+        need = needs_csc(method) and not no_csc and settings.csc.model != "none"
+        with err.status("loading the language models …"):
+            backends = from_settings(
+                settings, planner=planner, need_csc=need, fault_rate=faults, seed=seed
+            )
+        csc = CommonSenseConfidence(backends.scorer, DemoRetriever()) if backends.scorer else None
+        if show_episode and not quiet:
+            _print_episode(episode_data(env, task, level, seed, 30.0), brief=True)
+    except (ValueError, PlannerUnavailable, ScorerUnavailable, RuntimeError, WriterError) as e:
+        _fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
         return
     printer = LivePrinter(out)
+    run_s = settings.run
     agent = make_agent(
         method,
-        writer=writer,
+        writer=backends.writer,
         planner=planner,
         csc=csc,
-        config=NeSyRoConfig(epsilon=DEFAULT_EPSILON if epsilon is None else epsilon),
+        config=NeSyRoConfig(
+            epsilon=DEFAULT_EPSILON if run_s.epsilon is None else run_s.epsilon,
+            max_verify_rounds=run_s.max_verify_rounds or 3,
+            max_depth=3 if run_s.max_depth is None else run_s.max_depth,
+            max_probes=12 if run_s.max_probes is None else run_s.max_probes,
+        ),
         on_event=(lambda k, d: printer(k, d) if k == "done" else None) if quiet else printer,
+        feedback=backends.feedback if settings.llm.writer != "offline" else None,
     )
-    result = agent.run(environment, task, level, seed, noise)
+    try:
+        result = agent.run(environment, task, level, seed, noise)
+        result.costs.roles = usage_by_role(
+            backends.usage, settings.llm.model or settings.llm.writer
+        )
+        if result.costs.roles:
+            _print_roles(result.costs.roles)
+    except CassetteMiss as e:
+        _fail(str(e).splitlines()[0])
+        return
+    finally:
+        backends.close()
+        if video or frames:
+            rec = environment.stop_recording()  # type: ignore[attr-defined]
+            if rec.frames_dir is not None:
+                err.print(f"{rec.frames} frames written to {rec.frames_dir}")
+            if video and rec.video is None:
+                err.print("no video written: nothing was recorded")
+            elif video:
+                kind = "MP4" if rec.video_format == "mp4" else "animated GIF"
+                if rec.video_format != "mp4" and not video.endswith(".gif"):
+                    kind += ", not MP4: imageio-ffmpeg is not installed"
+                err.print(f"video written to {rec.video} ({kind}; {rec.frames} frames)")
+            if rec.stills:
+                err.print(f"{len(rec.stills)} stills (one per skill) in {rec.stills[0].parent}")
     if trace:
         with open(trace, "w", encoding="utf-8") as fh:
             fh.write(result.dumps())

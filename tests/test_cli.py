@@ -17,9 +17,11 @@ def test_envs_lists_tasks_by_type_and_levels() -> None:
     res = run("envs", "--json")
     assert res.returncode == 0
     data = json.loads(res.stdout)
-    assert {e["env"] for e in data["environments"]} == {"tabletop", "realworld"}
+    assert {e["env"] for e in data["environments"]} >= {"tabletop", "realworld"}
     assert data["levels"] == ["high", "low", "stochastic", "complete"]
     for env in data["environments"]:
+        if env["description"].startswith("unavailable"):
+            continue  # an optional extra is not installed
         types = [t["type"] for t in env["tasks"]]
         assert len(types) == 8 and all(types.count(t) == 2 for t in set(types))
     text = run("envs")

@@ -54,6 +54,7 @@ def execute(
                 info.get("hazard"),
                 obs.message,
                 probe,
+                info.get("still"),
             )
             steps.append(step)
             if on_step:

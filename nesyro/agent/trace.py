@@ -29,6 +29,7 @@ class Costs:
     planner_calls: int = 0
     z3_checks: int = 0
     seconds: dict[str, float] = field(default_factory=dict)
+    roles: dict[str, dict[str, float | int | None]] = field(default_factory=dict)  # LLM by role
 
     @contextmanager
     def timed(self, part: str) -> Iterator[None]:
@@ -98,6 +99,7 @@ class ExecutedStep:
     hazard: str | None
     message: str
     probe: bool
+    still: str | None = None  # a PNG of the scene after the step, when the env renders one
 
 
 @dataclass

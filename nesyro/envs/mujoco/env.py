@@ -6,6 +6,10 @@ exactly as the symbolic tabletop draws them for the same task and seed, so a sym
 a seed means the same thing here. Only the item positions are the physical scene's own (seeded,
 reachable). Skills run as motion programs on a Franka Panda; their outcomes, the state and the
 metrics are measured from the simulation through :meth:`Physics.atoms`.
+
+Recording (:meth:`MujocoTabletopEnv.start_recording`) lives here, not in the agents: once
+started it spans every episode reset afterwards, writes frames and one still per executed skill
+(returned as ``info["still"]``) and, on :meth:`MujocoTabletopEnv.stop_recording`, the video.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +27,7 @@ from nesyro.envs import tabletop
 from nesyro.envs.base import EssentialObs, Task
 from nesyro.envs.household import CATEGORIES, DOMAIN
 from nesyro.envs.mujoco.physics import Physics, sample_layout
-from nesyro.envs.mujoco.render import Recorder
+from nesyro.envs.mujoco.render import Recorder, render_frame, save_png, video_format
 from nesyro.envs.mujoco.scene import ITEMS, SceneModel, build_scene
 from nesyro.envs.mujoco.skills import Outcome, Skills
 from nesyro.envs.symbolic_env import InvalidCall, SymbolicEnv
@@ -47,6 +52,30 @@ class PhysicsDivergence(RuntimeError):
     """The settled physical scene does not read back as the episode's symbolic state."""
 
 
+@dataclass(frozen=True)
+class Recording:
+    """What :meth:`MujocoTabletopEnv.stop_recording` wrote."""
+
+    frames: int  # frames captured
+    frames_dir: Path | None  # where they were written as PNGs, if anywhere
+    video: Path | None  # the video written (``.gif`` when MP4 was not possible)
+    video_format: str | None  # "mp4" | "gif" | None
+    stills: tuple[Path, ...]  # one PNG per executed skill, in order
+
+
+@dataclass
+class _Session:
+    recorder: Recorder
+    video: Path | None
+    fps: int
+    stills_dir: Path | None
+    stills: list[Path]
+
+
+def _found_first(item: tuple[Atom, bool]) -> tuple[bool, str]:
+    return (not item[1], str(item[0]))
+
+
 class MujocoTabletopEnv:
     """Environment protocol over MuJoCo; see the module docstring."""
 
@@ -68,6 +97,7 @@ class MujocoTabletopEnv:
         self.record_every_s = record_every_s
         self.size = size
         self.recorder: Recorder | None = None
+        self._session: _Session | None = None
         self.stats: list[dict[str, Any]] = []  # per step: skill, success, sim and wall seconds
 
     # -- protocol ----------------------------------------------------------------------------
@@ -124,7 +154,12 @@ class MujocoTabletopEnv:
         self._noise = float(info.get("noise", 0.0))
         self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
         self.trajectory, self.stats = [], []
-        if self.record_every_s:
+        if self._session is not None:
+            self.recorder = self._session.recorder
+            self.recorder.restart()
+            self.recorder.caption = f'"{instruction}" · level {info["level"]} · seed {seed}'
+            self.recorder.capture()
+        elif self.record_every_s:
             self.recorder = Recorder(phys, self.record_every_s, self.size)
             self.recorder.capture()
         info = {
@@ -150,6 +185,7 @@ class MujocoTabletopEnv:
             noisy = True
         else:
             if self.recorder is not None:
+                self.recorder.caption = f"{len(self.trajectory) + 1}. {call}"
                 phys.ctl.monitors.append(self.recorder.tick)
             try:
                 out = self._skills.run(call.skill, tuple(call.args))
@@ -200,6 +236,9 @@ class MujocoTabletopEnv:
             "agrees_with_model": agrees,
             "events": phys.events[events0:],
         }
+        still = self._still(call, out)
+        if still is not None:
+            info["still"] = str(still)
         return obs, info
 
     @property
@@ -248,6 +287,83 @@ class MujocoTabletopEnv:
 
         return render_frame(self.physics, camera, self.size)
 
+    def start_recording(
+        self,
+        frames_dir: str | Path | None = None,
+        video: str | Path | None = None,
+        every_s: float = 0.1,
+        fps: int = 10,
+        stills_dir: str | Path | None = None,
+    ) -> None:
+        """Record every episode from the next :meth:`reset` on, until :meth:`stop_recording`.
+
+        The front camera is captured every ``every_s`` seconds of simulated time while skills
+        run (at ``fps`` = 1 / ``every_s`` the video plays in simulated real time). Frames go to
+        ``frames_dir`` as ``frame_NNNNN.png`` as they are captured; ``video`` is written on
+        :meth:`stop_recording` (MP4 when imageio-ffmpeg is installed, else an animated GIF next
+        to it). After each skill a captioned still, ``step_NNN_<skill>.png``, is written to
+        ``stills_dir`` (default: ``frames_dir/stills``, else ``<video stem>_stills`` beside the
+        video) and its path returned as ``info["still"]``. Raises ``RuntimeError`` at once when
+        no OpenGL context can be made.
+        """
+        if every_s <= 0 or fps <= 0:
+            raise ValueError("every_s and fps must be positive")
+        render_frame(self.physics, "front", self.size)  # fail now, not in the middle of a run
+        fdir = Path(frames_dir).absolute() if frames_dir is not None else None
+        vpath = Path(video).absolute() if video is not None else None
+        if stills_dir is not None:
+            sdir: Path | None = Path(stills_dir).absolute()
+        elif fdir is not None:
+            sdir = fdir / "stills"
+        elif vpath is not None:
+            sdir = vpath.with_name(f"{vpath.stem}_stills")
+        else:
+            sdir = None
+        if fdir is not None:
+            fdir.mkdir(parents=True, exist_ok=True)
+        recorder = Recorder(
+            self.physics, every_s, self.size, frames_dir=fdir, keep=vpath is not None
+        )
+        self._session = _Session(recorder, vpath, fps, sdir, [])
+
+    def stop_recording(self) -> Recording:
+        """Stop recording, write the video if one was asked for, and say what was written."""
+        session = self._session
+        if session is None:
+            raise RuntimeError("not recording: call start_recording() first")
+        self._session = None
+        self.recorder = None
+        rec = session.recorder
+        video = fmt = None
+        if session.video is not None and rec.frames:
+            fmt = video_format(session.video)
+            video = rec.save_video(session.video, session.fps)
+        rec.frames = []
+        return Recording(rec.count, rec.frames_dir, video, fmt, tuple(session.stills))
+
+    @property
+    def recording(self) -> bool:
+        return self._session is not None
+
+    def _still(self, call: SkillCall, out: Outcome) -> Path | None:
+        """The captioned still after a skill, when recording with somewhere to put it."""
+        session = self._session
+        if session is None or session.stills_dir is None:
+            return None
+        n = len(self.trajectory)
+        verdict = f"HAZARD: {out.hazard}" if out.hazard else "done" if out.success else "failed"
+        found = sorted(out.sensed.items(), key=_found_first)
+        sensed = [f"{'' if v else 'not '}{a}" for a, v in found]
+        if sensed:  # what a probe found, e.g. "not locked(drawer_top)"
+            verdict += f" · {', '.join(sensed[:2])}{' …' if len(sensed) > 2 else ''}"
+        frame = session.recorder.snapshot(caption=f"{n}. {call}: {verdict}")
+        session.recorder.caption = ""
+        path = save_png(
+            frame, session.stills_dir / f"step_{len(session.stills) + 1:03d}_{call.skill}.png"
+        )
+        session.stills.append(path)
+        return path
+
     def save_frames(self, directory: str | Path) -> list[Path]:
         """Write the recorded frames of this episode as PNGs (needs ``record_every_s``)."""
         if self.recorder is None:
@@ -260,4 +376,4 @@ class MujocoTabletopEnv:
         return self.recorder.save_video(Path(path), fps)
 
 
-__all__ = ["CATEGORIES", "MujocoTabletopEnv", "PhysicsDivergence"]
+__all__ = ["CATEGORIES", "MujocoTabletopEnv", "PhysicsDivergence", "Recording"]
