@@ -42,6 +42,14 @@ def bench_cmd(
         int | None, typer.Option(help="worker processes (default: one per core)")
     ] = None,
     no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
+    csc_model: Annotated[
+        str,
+        typer.Option(
+            "--csc",
+            help="CSC scorer: embedded, llamacpp:PATH.gguf, hf:NAME, ... "
+            "(sweep several into one database and report --by csc_model)",
+        ),
+    ] = "embedded",
     faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
     tasks: Annotated[
         str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
@@ -79,6 +87,7 @@ def bench_cmd(
             no_csc=no_csc,
             fault_rate=faults,
             retry_errors=retry_errors,
+            csc=csc_model,
         )
     except (StoreError, SweepError, ValueError) as e:
         _fail(str(e))

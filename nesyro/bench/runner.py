@@ -64,6 +64,7 @@ class SweepConfig:
     fault_rate: float = 0.0
     epsilon: float | None = None
     planner_timeout: float = 30.0
+    csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
 
@@ -84,7 +85,14 @@ class NesyroWorkbench:
         if self.config.no_csc or not needs_csc(method):
             return None
         if self._csc is None:
-            self._csc = default_csc()
+            if self.config.csc == "embedded":
+                self._csc = default_csc()
+            else:  # the paper's CSC-model comparison (Table 6): any other scorer
+                from nesyro.agent.csc import CommonSenseConfidence
+                from nesyro.agent.demos import DemoRetriever
+                from nesyro.llm.backends import make_scorer
+
+                self._csc = CommonSenseConfidence(make_scorer(self.config.csc), DemoRetriever())
         return self._csc
 
     def _writer(self, seed: int) -> Any:
@@ -247,6 +255,7 @@ def run_sweep(
     progress: bool = True,
     retry_errors: bool = False,
     factory: str | None = None,
+    csc: str = "embedded",
 ) -> SweepSummary:
     """Run the keys not yet in ``db_path`` and store each result as it arrives.
 
@@ -269,6 +278,7 @@ def run_sweep(
         no_csc=no_csc,
         fault_rate=float(fault_rate),
         epsilon=epsilon,
+        csc=csc,
         **({"factory": factory} if factory else {}),
     )
     keys = list(dict.fromkeys(keys))
