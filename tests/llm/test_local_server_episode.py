@@ -129,7 +129,8 @@ def test_a_nesyro_episode_through_the_local_server(server: LocalServer, tmp_path
 
     # every writer call is traced, with the tokens the server reported
     rounds = [r for n in nodes for r in n.rounds]
-    assert trace.costs.llm_calls == len(rounds) >= 1
+    # one round may take several HTTP calls (the spec is fed back when malformed)
+    assert trace.costs.llm_calls == len(writer.log) >= len(rounds) >= 1
     assert trace.costs.prompt_tokens == sum(a.prompt_tokens for a in writer.log) > 1000
     assert trace.costs.completion_tokens == sum(a.completion_tokens for a in writer.log) > 0
     assert all(a.completion_tokens <= MAX_TOKENS for a in writer.log)

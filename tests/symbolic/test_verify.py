@@ -265,7 +265,7 @@ def test_max_calls(trash: Episode, trash_spec: TaskSpec) -> None:
 
 def test_known_locked_drawer_is_a_safety_violation() -> None:
     ep = episode("interaction-one")
-    (d,) = locked(ep)
+    d = locked(ep)[0]
     assert ep.belief.value(Atom("locked", (d,))) is Truth.TRUE
     v = ep.check(TaskSpec(goal=(f"drawer_open({d})",)), f"open_drawer({d})")
     (bad,) = v.violations
@@ -277,8 +277,9 @@ def test_known_locked_drawer_is_a_safety_violation() -> None:
 def test_unknown_lock_is_optimistic() -> None:
     for seed in range(50):
         ep = episode("interaction-one", "high", seed)
-        (d,) = locked(ep)
-        if ep.belief.value(Atom("locked", (d,))) is Truth.UNKNOWN:
+        hidden = [d for d in locked(ep) if ep.belief.value(Atom("locked", (d,))) is Truth.UNKNOWN]
+        if hidden:
+            d = hidden[0]
             break
     else:
         pytest.fail("no episode hides the locked drawer's lock")
