@@ -28,7 +28,7 @@ from nesyro.agent.pipeline import (
     NeSyRo,
     NeSyRoConfig,
     _Run,
-    charge_failed_write,
+    call_writer,
     finish_episode,
     start_episode,
 )
@@ -108,16 +108,7 @@ class _Baseline:
                 run, domain, run.trace.instruction, belief, frozen, feedback, previous
             ),
         )
-        with run.trace.costs.timed("writer"):
-            try:
-                result = self.writer.write(request)
-            except WriterError as e:
-                charge_failed_write(run, e)
-                raise
-        run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
-        run.trace.costs.prompt_tokens += result.prompt_tokens
-        run.trace.costs.completion_tokens += result.completion_tokens
-        return result
+        return call_writer(run, self.writer, request)
 
     def record(
         self,

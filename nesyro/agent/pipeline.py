@@ -40,7 +40,7 @@ from nesyro.agent.validation import (
 from nesyro.envs.base import Environment, Level
 from nesyro.llm.feedback import CSCFeedback
 from nesyro.llm.prompts import render
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError
+from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
 from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief, History
@@ -130,6 +130,20 @@ def charge_failed_write(run: _Run, error: WriterError) -> None:
         run.trace.costs.completion_tokens += getattr(attempt, "completion_tokens", 0)
     if getattr(error, "kind", "") in FATAL_WRITER_ERRORS:
         raise error
+
+
+def call_writer(run: _Run, writer: CodeWriter, request: WriteRequest) -> WriteResult:
+    """One write, timed and charged to the episode (a failed write's tokens too)."""
+    with run.trace.costs.timed("writer"):
+        try:
+            result = writer.write(request)
+        except WriterError as e:
+            charge_failed_write(run, e)
+            raise
+    run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
+    run.trace.costs.prompt_tokens += result.prompt_tokens
+    run.trace.costs.completion_tokens += result.completion_tokens
+    return result
 
 
 def finish_episode(run: _Run, t0: float, emit: Event) -> EpisodeTrace:
@@ -304,19 +318,14 @@ class NeSyRo:
                 prompt=self._prompt(run, domain, goal, belief, frozen, feedback, previous),
             )
             try:
-                with run.trace.costs.timed("writer"):
-                    result = self.writer.write(request)
+                result = call_writer(run, self.writer, request)
             except WriterError as e:
-                charge_failed_write(run, e)
                 node.rounds.append(
                     VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(frozen))
                 )
                 node.reason = str(e)
                 self._emit("round", {"node": node})
                 return None
-            run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
-            run.trace.costs.prompt_tokens += result.prompt_tokens
-            run.trace.costs.completion_tokens += result.completion_tokens
             problem, spec, calls = self._check(
                 run, domain, arities, names, belief, result.code, result.spec_json, frozen
             )
