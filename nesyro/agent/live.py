@@ -48,8 +48,8 @@ class LivePrinter:
         r = node.rounds[-1]
         pad = self._pad(node)
         mark = "[green]verified[/]" if r.ok else f"[red]rejected[/] — {r.feedback}"
-        if r.feedback == "(not verified)":
-            mark = "[yellow]not verified (CaP)[/]"
+        if r.ok and r.feedback:  # a baseline's own check (or none) rather than Z3
+            mark = f"[yellow]accepted[/] ({r.feedback.strip('()')})"
         self.c.print(
             f"{pad}  verification round {r.attempt} (frozen {r.frozen}): {mark}", highlight=False
         )

@@ -263,7 +263,7 @@ class NeSyRo:
                 )
                 return node
             self._execute(run, child, probe=True)
-            self._check_probe_outcome(run, child, probe_goal)
+            self._emit_observed(run, child, probe_goal)
             # Policy code refinement: regenerate from n with calls[:n] frozen.
             node.refinements.append(n)
             self._emit("refine", {"node": node, "n": n})
@@ -482,7 +482,7 @@ class NeSyRo:
         assert self.csc is not None
         return self.csc.policy_prefix(run.env.domain, run.objects, self._belief(run), goal, calls)
 
-    def _check_probe_outcome(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
+    def _emit_observed(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
         self._emit(
             "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}
         )
