@@ -69,6 +69,7 @@ class NeSyRoConfig:
     use_lc: bool = True
     use_csc: bool = True
     oracle: bool = False  # NeSyRo-Complete: plans on the hidden truth (upper bound)
+    score_when_lc_fails: bool = False  # also compute CSC when LC = 0 (for the trace only)
 
 
 @dataclass
@@ -410,7 +411,8 @@ class NeSyRo:
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
             run.trace.costs.planner_calls += lc.planner_calls
         csc_value: float | None = None
-        if self.csc is not None:
+        # NeSyConf = CSC × LC is 0 whenever LC is 0: score CSC only where it can decide.
+        if self.csc is not None and (lc_value != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
                 csc_value = self.csc.score(self._csc_prefix(run, goal, calls), call).value
             run.trace.costs.csc_calls += 1

@@ -27,13 +27,24 @@ def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
     trace = agent.run(make("tabletop"), "longhorizon-die", "high", 0)
     assert trace.status == "ok", trace.error
     vals = [v for node in trace.root.walk() for v in node.validations]
-    assert vals and all(v.csc is not None and 0.0 < v.csc <= 1.0 for v in vals)
-    for v in vals:  # NeSyConf = CSC × LC, thresholded at ε
+    scored = [v for v in vals if v.lc != 0]  # where LC is 0, NeSyConf is 0 without CSC
+    assert scored and all(v.csc is not None and 0.0 < v.csc <= 1.0 for v in scored)
+    assert all(v.csc is None and v.nesyconf == 0 and not v.passed for v in vals if v.lc == 0)
+    for v in scored:  # NeSyConf = CSC × LC, thresholded at ε
         assert v.nesyconf == pytest.approx(v.csc * (v.lc if v.lc is not None else 1))
         assert v.passed == (v.nesyconf >= v.epsilon) or "nothing unknown" in v.feedback
-    assert trace.costs.csc_calls == len(vals)
+    assert trace.costs.csc_calls == len(scored)
     assert trace.probes_executed >= 1 and trace.irreversible_actions == 0 and trace.success
     assert trace.csc_model and "gemma" in trace.csc_model
+
+
+def test_csc_can_be_logged_where_lc_fails(csc) -> None:
+    fd = FastDownward()
+    agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
+                       config=NeSyRoConfig(score_when_lc_fails=True))
+    trace = agent.run(make("tabletop"), "interaction-one", "high", 1)
+    vals = [v for node in trace.root.walk() for v in node.validations]
+    assert any(v.lc == 0 for v in vals) and all(v.csc is not None for v in vals)
 
 
 def test_policy_prefix_is_shared_by_the_skills_of_a_pass(csc) -> None:
