@@ -288,6 +288,9 @@ def run_sweep(
     Store(db_path).close()  # a bad file fails now, before workers load anything
     if executor == "serial":
         n_workers = 1
+    if executor == "pool" and "NESYRO_CSC_THREADS" not in os.environ:
+        # one CSC model per worker: split the cores rather than oversubscribe them
+        os.environ["NESYRO_CSC_THREADS"] = str(max(1, default_workers() // n_workers))
     runner = {"pool": _run_pool, "ray": _run_ray, "serial": _run_serial}[executor]
     state = _State(Path(db_path), keys, methods, progress, retry_errors)
     try:

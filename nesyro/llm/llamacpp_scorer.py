@@ -144,7 +144,12 @@ def default_model_path() -> Path:
 
 
 def _default_threads() -> int:
-    """All CPUs this process may run on (llama.cpp's default is half of them)."""
+    """All CPUs this process may run on (llama.cpp's default is half of them), unless
+    ``NESYRO_CSC_THREADS`` says otherwise — a sweep sets it so that its worker processes share
+    the cores instead of each running a thread per core."""
+    env = os.environ.get("NESYRO_CSC_THREADS", "")
+    if env.isdigit() and int(env) > 0:
+        return int(env)
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not on Linux
