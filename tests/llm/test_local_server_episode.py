@@ -178,8 +178,9 @@ def test_scorer_and_feedback_through_the_local_server(server: LocalServer) -> No
     trace = _run(_agent(OfflineWriter(fd), scorer, fd))
     assert trace.status == "ok", trace.error
     validations = [v for n in trace.root.walk() for v in n.validations]
-    assert validations and all(v.csc is not None and 0 < v.csc <= 1 for v in validations)
-    assert trace.costs.csc_calls == scorer.calls == len(validations)
+    scored = [v for v in validations if v.lc != 0]  # CSC is skipped where LC is 0
+    assert scored and all(v.csc is not None and 0 < v.csc <= 1 for v in scored)
+    assert trace.costs.csc_calls == scorer.calls == len(scored)
 
     env = make("tabletop")
     obs, instruction, _ = env.reset(0, {"task": "interaction-one", "level": "high"})
