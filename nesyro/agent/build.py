@@ -25,14 +25,10 @@ METHODS = {
 
 
 def default_writer(planner: FastDownward, fault_rate: float = 0.0, seed: int = 0) -> CodeWriter:
-    from nesyro.llm.offline_writer import OfflineWriter
+    """The offline writer (with seeded faults if asked): the one factory in llm.backends."""
+    from nesyro.llm.backends import make_writer
 
-    writer: CodeWriter = OfflineWriter(planner)
-    if fault_rate > 0:
-        from nesyro.llm.faults import FaultInjector
-
-        writer = FaultInjector(writer, rate=fault_rate, seed=seed)
-    return writer
+    return make_writer("offline", planner=planner, fault_rate=fault_rate, seed=seed)
 
 
 def default_csc() -> CommonSenseConfidence:
