@@ -9,7 +9,7 @@ generated from it.
 from __future__ import annotations
 
 from nesyro.symbolic.atoms import Lit, Obj, lit
-from nesyro.symbolic.domain import Domain, Hazard, Predicate, Skill, TypeDef
+from nesyro.symbolic.domain import Domain, GivenPrior, Hazard, Predicate, Skill, TypeDef
 
 
 def L(*texts: str) -> tuple[Lit, ...]:
@@ -36,6 +36,7 @@ PREDICATES = (
         "item o lies in drawer d",
         hidden=True,
         assume=False,
+        prior=0.1,
     ),
     Predicate("in_bin", (("?o", "item"), ("?b", "bin")), "item o is in the bin"),
     Predicate("holding", (("?o", "item"),), "the gripper holds item o"),
@@ -51,12 +52,17 @@ PREDICATES = (
         "o really is a c",
         hidden=True,
         assume="looks_like",
+        prior=GivenPrior("looks_like", 0.6, 0.05),
     ),
     Predicate("drawer_open", (("?d", "drawer"),), "drawer d is open"),
-    Predicate("locked", (("?d", "drawer"),), "drawer d is locked", hidden=True, assume=False),
-    Predicate("empty", (("?d", "drawer"),), "drawer d holds nothing", hidden=True, assume=True),
+    Predicate(
+        "locked", (("?d", "drawer"),), "drawer d is locked", hidden=True, assume=False, prior=0.4
+    ),
+    Predicate(
+        "empty", (("?d", "drawer"),), "drawer d holds nothing", hidden=True, assume=True, prior=0.5
+    ),
     Predicate("broken", (("?d", "drawer"),), "drawer d was forced and is broken"),
-    Predicate("lit", (), "the room is lit", hidden=True, assume=True),
+    Predicate("lit", (), "the room is lit", hidden=True, assume=True, prior=0.5),
     Predicate("has_liquid", (("?o", "item"),), "o holds liquid and must stay upright"),
     Predicate("spilled", (("?o", "item"),), "o was tipped and its liquid spilled"),
     Predicate("fallen", (("?o", "item"),), "o was knocked off the table and is out of reach"),

@@ -45,13 +45,42 @@ class TypeDef:
 
 
 @dataclass(frozen=True)
+class GivenPrior:
+    """A prior conditional on another predicate over the same arguments.
+
+    ``P(p(args)) = if_true`` when ``given(args)`` is known true, ``if_false`` otherwise (known
+    false, or itself unknown: a condition not observed is not assumed). Identity given
+    appearance is the use it is made for: ``is_a(o, c)`` has
+    ``GivenPrior("looks_like", 0.6, 0.05)`` — a look-alike is what it looks like with 0.6,
+    anything else is a c with 0.05.
+    """
+
+    given: str
+    if_true: float
+    if_false: float
+
+    def __post_init__(self) -> None:
+        for v in (self.if_true, self.if_false):
+            if not 0.0 <= v <= 1.0:
+                raise DomainError(f"prior given {self.given!r}: {v} is not a probability")
+
+
+#: What a predicate may declare as the prior of its unknown atoms.
+Prior = float | GivenPrior
+
+
+@dataclass(frozen=True)
 class Predicate:
     """A predicate with typed parameters.
 
     ``hidden``: not seen by just looking — revealed only by sensing or by what the robot does,
     and hideable by the observability levels. ``assume``: what a naive code writer takes an
     unknown atom to be (``True``/``False``, or the name of a predicate with the same parameters
-    whose value it copies, e.g. identity assumed from appearance).
+    whose value it copies, e.g. identity assumed from appearance). ``prior``: the probability
+    that an atom the robot has not observed is true — a float, a :class:`GivenPrior`
+    conditional on another predicate over the same arguments, or ``None`` (no prior: only
+    observation decides, as in the binary LC modes). Read only by the probabilistic LC
+    (:mod:`nesyro.agent.lc_probabilistic`).
     """
 
     name: str
@@ -59,6 +88,18 @@ class Predicate:
     doc: str = ""
     hidden: bool = False
     assume: bool | str = False
+    prior: Prior | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.prior, bool) or not (
+            self.prior is None
+            or isinstance(self.prior, GivenPrior)
+            or (isinstance(self.prior, float | int) and 0.0 <= self.prior <= 1.0)
+        ):
+            raise DomainError(
+                f"predicate {self.name!r}: prior {self.prior!r} must be a probability in "
+                "[0, 1], a GivenPrior or None"
+            )
 
     @property
     def arity(self) -> int:
@@ -216,6 +257,13 @@ class Domain:
                     raise DomainError(
                         f"predicate {p.name!r} assumes from {p.assume!r}, which is not a "
                         "predicate with the same parameter types"
+                    )
+            if isinstance(p.prior, GivenPrior):
+                other = next((q for q in self.predicates if q.name == p.prior.given), None)
+                if other is None or [t for _, t in other.params] != [t for _, t in p.params]:
+                    raise DomainError(
+                        f"predicate {p.name!r}: its prior is given {p.prior.given!r}, which is "
+                        "not a predicate with the same parameter types"
                     )
             preds[p.name] = p
         constants = {c.name: c.type for c in self.constants}
