@@ -65,7 +65,7 @@ class LivePrinter:
         node: PolicyNode = d["node"]
         v = d["validation"]
         csc = "-" if v.csc is None else f"{v.csc:.3f}"
-        lc = {None: "?", 0: "0", 1: "1"}[v.lc]
+        lc = "?" if v.lc is None else f"{v.lc:g}" if v.lc in (0, 1) else f"{v.lc:.3f}"
         ok = "[green]≥ ε ✓[/]" if v.passed else "[red]< ε ✗[/]"
         self.c.print(
             f"{self._pad(node)}  [{v.index}] {v.call:<34} CSC={csc} LC={lc} "

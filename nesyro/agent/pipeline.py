@@ -28,9 +28,12 @@ from nesyro.agent.trace import (
     SkillValidation,
     VerificationRound,
 )
+from nesyro.agent.lc_probabilistic import LCCache
 from nesyro.agent.validation import (
+    LC_MODES,
     ProbeGoal,
     knowledge_gaps,
+    lc_accepts,
     logic_confidence,
     make_probe_goal,
     progress,
@@ -70,6 +73,18 @@ class NeSyRoConfig:
     use_csc: bool = True
     oracle: bool = False  # NeSyRo-Complete: plans on the hidden truth (upper bound)
     score_when_lc_fails: bool = False  # also compute CSC when LC = 0 (for the trace only)
+    #: LC mode: "paper" (preconditions known + a plan), "strict" (also every documented hazard
+    #: known not to fire) or "probabilistic" (a probability under the domain's priors).
+    lc: str = "strict"
+    #: Acceptance rule of LC: a skill passes only if LC ≥ lc_min (and CSC ≥ ε when CSC is used).
+    #: Binary LC values make it the paper's rule; it matters for lc="probabilistic".
+    lc_min: float = 0.9
+
+    def __post_init__(self) -> None:
+        if self.lc not in LC_MODES:
+            raise ValueError(f"unknown LC mode {self.lc!r}; modes are: {', '.join(LC_MODES)}")
+        if not 0.0 < self.lc_min <= 1.0:
+            raise ValueError(f"lc_min must be in (0, 1], got {self.lc_min}")
 
 
 @dataclass
@@ -195,6 +210,8 @@ class NeSyRo:
             self.config.epsilon,
             self._emit,
         )
+        run.trace.lc_mode = self.config.lc if self.config.use_lc else "off"
+        run.trace.lc_min = self.config.lc_min if self.config.lc == "probabilistic" else None
         try:
             root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)
             run.trace.root = root
@@ -401,27 +418,34 @@ class NeSyRo:
         domain, call = run.env.domain, calls[n]
         eps = self.config.epsilon
         missing: tuple[Atom, ...] = ()
-        lc_value: int | None = 1
+        lc_value: float | None = 1
         lc_status, feedback = "off", ""
+        lc_gate = 1  # LC's half of the acceptance rule: 1 iff LC ≥ lc_min (or undecided)
         if self.config.use_lc:
+            if getattr(self, "_lc_run", None) is not run:  # one hypothesis cache per episode
+                self._lc_run, self._lc_cache = run, LCCache()
             with run.trace.costs.timed("planner"):
                 lc = logic_confidence(
-                    domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :]
+                    domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :],
+                    mode=self.config.lc, cache=self._lc_cache, seed=run.trace.seed,
                 )
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
+            lc_gate = 1 if lc_accepts(lc, self.config.lc_min) else 0
             run.trace.costs.planner_calls += lc.planner_calls
         csc_value: float | None = None
         # NeSyConf = CSC × LC is 0 whenever LC is 0: score CSC only where it can decide.
-        if self.csc is not None and (lc_value != 0 or self.config.score_when_lc_fails):
+        if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
                 csc_value = self.csc.score(self._csc_prefix(run, goal, calls), call).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
-        passed = conf >= eps or (self.csc is None and lc_value != 0)
+        passed = (1.0 if csc_value is None else csc_value) * lc_gate >= eps or (
+            self.csc is None and lc_gate != 0
+        )
         if not passed and not missing:
             # CSC alone is low: its feedback points at the unknowns the skill hinges on.
             missing = relevant_unknowns(domain, run.objects, belief_n, call)
-            if not missing and lc_value != 0:
+            if not missing and lc_gate != 0:
                 passed = True  # nothing observable to probe: a low CSC alone cannot stall
                 feedback = f"{call}: low CSC ({conf:.2f}) but nothing unknown to observe"
             elif missing:

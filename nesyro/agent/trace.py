@@ -56,7 +56,7 @@ class SkillValidation:
     index: int
     call: str
     csc: float | None
-    lc: int | None  # None: the planner timed out or failed — reported, not a 0
+    lc: float | None  # 0/1 (binary modes) or a probability; None: the planner gave no answer
     lc_status: str
     nesyconf: float
     epsilon: float
@@ -115,6 +115,8 @@ class EpisodeTrace:
     csc_model: str | None
     epsilon: float | None
     noise: float = 0.0
+    lc_mode: str | None = None  # paper | strict | probabilistic | off (None: no LC, a baseline)
+    lc_min: float | None = None  # the probabilistic LC's acceptance threshold
     root: PolicyNode | None = None
     trajectory: list[ExecutedStep] = field(default_factory=list)
     success: bool = False

@@ -1,13 +1,22 @@
 """Skill validation: Logic Confidence (Fast Downward), Common Sense Confidence (a language
 model) and NeSyConf = CSC × LC, with the feedback each gives when a skill is not grounded.
 
-LC (Ψ_vali). ``f_n`` is grounded when every precondition and every hazard's negation is *known*
-in the belief reached by the validated prefix, and the planner finds a plan from the belief
-after ``f_n`` to the specification's goal (its goal atoms and the identities its bindings
-require). An unknown atom is not a satisfied one. A static goal atom that is unknown (an
-identity nobody has checked) cannot be planned for, so LC is 0 without a planner call. A planner
-timeout or error leaves LC undecided (``None``): it is reported as such, and the skill is then
-judged on its preconditions alone — never silently as a 0 or a 1.
+LC (Ψ_vali) has three modes (``NeSyRoConfig(lc=...)``, ``--lc``):
+
+* ``paper`` — binary, as the paper's NeSyConf equation defines it: ``f_n`` is grounded when its
+  documented preconditions are *known* to hold in the belief reached by the validated prefix,
+  and the planner finds a plan from the belief after ``f_n`` to the specification's goal. The
+  skills' hazards are not part of it: neither for ``f_n`` nor for the planner's route.
+* ``strict`` — binary, and also every documented hazard's negation must be known (for ``f_n``
+  and for every action of the planner's route): no irreversible outcome the domain documents
+  can happen. This was nesyro's only LC before the modes.
+* ``probabilistic`` — a probability in [0, 1] under the domain's priors over unobserved atoms;
+  see :mod:`nesyro.agent.lc_probabilistic` for its definition and acceptance rule.
+
+In the binary modes an unknown atom is not a satisfied one. A static goal atom that is unknown
+(an identity nobody has checked) cannot be planned for, so LC is 0 without a planner call. A
+planner timeout or error leaves LC undecided (``None``): it is reported as such, and the skill
+is then judged on its preconditions alone — never silently as a 0 or a 1.
 
 CSC (Φ_vali). The skill's code is scored by a causal LM in the paper's CSC prompt (instruction,
 retrieved demonstrations, observation, object list). CSC = exp(mean token log-probability) of
@@ -19,29 +28,57 @@ same prompt prefix and the scorer reuses its evaluation.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
+from nesyro.agent.lc_probabilistic import LCCache, describe, probabilistic_lc
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.domain import Domain, DomainError
+from nesyro.symbolic.domain import Domain, DomainError, GroundSkill
 from nesyro.symbolic.goals import GoalItem, Know
 from nesyro.symbolic.pddl import planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, PlannerTimeout, Unsolvable
 from nesyro.symbolic.spec import TaskSpec, parse_goal
 
 
+#: The LC modes, in the order the docs name them.
+LC_MODES = ("paper", "strict", "probabilistic")
+
+
 @dataclass(frozen=True)
 class LCResult:
-    value: int | None
-    status: str  # grounded | unknown | false | unreachable | invalid | timeout | error
+    """``value``: 0 or 1 in the binary modes, a probability for ``probabilistic``, ``None`` when
+    the planner gave no answer. ``unknown``: the atoms a probe should observe (for
+    ``probabilistic``, those carrying failure mass, largest first; ``mass`` gives it)."""
+
+    value: float | None
+    status: str  # grounded | probable | unknown | false | unreachable | invalid | timeout | error
     unknown: tuple[Atom, ...] = ()
     false: tuple[GLit, ...] = ()
     feedback: str = ""
     planner_calls: int = 0
     seconds: float = 0.0
+    mode: str = "strict"
+    mass: tuple[tuple[Atom, float], ...] = ()
+
+
+def lc_accepts(lc: LCResult, lc_min: float = 1.0) -> bool:
+    """LC's half of the acceptance rule: ``LC ≥ lc_min``; an undecided LC (``None``) does not
+    block (the skill is judged on its preconditions alone). Binary values give the paper's rule
+    for any ``lc_min`` in (0, 1]."""
+    return lc.value is None or lc.value >= lc_min
+
+
+@lru_cache(maxsize=16)
+def without_hazards(domain: Domain) -> Domain:
+    """The domain as the paper's LC reads it: skills' preconditions and effects, no hazards."""
+    return dataclasses.replace(
+        domain, skills=tuple(dataclasses.replace(s, hazards=()) for s in domain.skills)
+    )
 
 
 def static_predicates(domain: Domain) -> frozenset[str]:
@@ -67,14 +104,58 @@ def logic_confidence(
     goal: Sequence[GoalItem],
     planner: FastDownward,
     rest: Sequence[SkillCall] = (),
+    *,
+    mode: str = "strict",
+    cache: LCCache | None = None,
+    seed: int | str = 0,
+    bound: int | None = None,
+    samples: int | None = None,
 ) -> LCResult:
-    """LC of ``call`` from ``belief``; ``rest`` (the policy's later calls) lets an unreachable
-    goal be explained by the unknown atoms the policy would still need."""
+    """LC of ``call`` from ``belief`` in ``mode``; ``rest`` (the policy's later calls) lets an
+    unreachable goal be explained by the unknown atoms the policy would still need (and, for
+    ``probabilistic``, says which unknown atoms the goal's route depends on). ``cache``,
+    ``seed``, ``bound`` and ``samples`` are read by ``probabilistic`` only."""
+    if mode not in LC_MODES:
+        raise ValueError(f"unknown LC mode {mode!r}; modes are: {', '.join(LC_MODES)}")
     t0 = time.perf_counter()
     try:
         ground = domain.ground(call.skill, call.args, objects)
     except DomainError as e:
-        return LCResult(0, "invalid", feedback=str(e), seconds=time.perf_counter() - t0)
+        return LCResult(0, "invalid", feedback=str(e), seconds=time.perf_counter() - t0,
+                        mode=mode)
+    if mode == "probabilistic":
+        kw = {k: v for k, v in (("bound", bound), ("samples", samples)) if v is not None}
+        p = probabilistic_lc(domain, objects, belief, call, goal, planner, rest, cache=cache,
+                             seed=seed, **kw)  # type: ignore[arg-type]
+        return LCResult(
+            p.value,
+            p.status,
+            tuple(a for a, _ in p.mass),
+            p.false,
+            "" if p.value is not None and p.value >= 1.0 else describe(p, domain, belief, call),
+            p.planner_calls,
+            time.perf_counter() - t0,
+            mode,
+            p.mass,
+        )
+    if mode == "paper":
+        domain = without_hazards(domain)
+        ground = domain.ground(call.skill, call.args, objects)
+    result = _binary_lc(domain, objects, belief, call, ground, goal, planner, rest, t0)
+    return dataclasses.replace(result, mode=mode)
+
+
+def _binary_lc(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    call: SkillCall,
+    ground: GroundSkill,
+    goal: Sequence[GoalItem],
+    planner: FastDownward,
+    rest: Sequence[SkillCall],
+    t0: float,
+) -> LCResult:
     required = (*ground.pre, *ground.safety)
     unknown = tuple(sorted({lt.atom for lt in required if belief.value(lt.atom) is Truth.UNKNOWN}))
     false = tuple(
