@@ -209,6 +209,9 @@ def run_cmd(
     epsilon: Annotated[float | None, typer.Option(help="NeSyConf threshold ε")] = None,
     faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
     noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
+    lc: Annotated[
+        str, typer.Option("--lc", help="LC mode: paper, strict or probabilistic")
+    ] = "strict",
     no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
     trace: Annotated[str | None, typer.Option(help="write the whole trace as JSON here")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print only the summary")] = False,
@@ -257,6 +260,7 @@ def run_cmd(
     from nesyro.agent.demos import DemoRetriever
     from nesyro.agent.live import LivePrinter
     from nesyro.agent.pipeline import DEFAULT_EPSILON, NeSyRoConfig
+    from nesyro.agent.validation import LC_MODES
     from nesyro.config import resolve
     from nesyro.llm.backends import from_settings
     from nesyro.llm.cassette import CassetteMiss
@@ -266,6 +270,8 @@ def run_cmd(
 
     if method not in METHODS:
         _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
+    if lc not in LC_MODES:
+        _fail(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
     try:
         environment = make(env)
         if (video or frames) and not hasattr(environment, "start_recording"):
@@ -313,6 +319,7 @@ def run_cmd(
             max_verify_rounds=run_s.max_verify_rounds or 3,
             max_depth=3 if run_s.max_depth is None else run_s.max_depth,
             max_probes=12 if run_s.max_probes is None else run_s.max_probes,
+            lc=lc,
         ),
         on_event=(lambda k, d: printer(k, d) if k == "done" else None) if quiet else printer,
         feedback=backends.feedback if settings.llm.writer != "offline" else None,

@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import itertools
 import random
-import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -202,7 +201,8 @@ def probabilistic_lc(
     changed = {e.predicate for s in domain.skills for e in s.effects}
     static = {pr.name for pr in domain.predicates if pr.name not in changed}
     p = [float(priors[a]) for a in atoms]  # type: ignore[arg-type]
-    hyps, exact = _hypotheses(atoms, p, bound, samples, f"{seed}|{call}|{','.join(map(str, atoms))}")
+    key = f"{seed}|{call}|{','.join(map(str, atoms))}"
+    hyps, exact = _hypotheses(atoms, p, bound, samples, key)
     outcomes: list[tuple[tuple[bool, ...], float, bool]] = []
     undecided = False
     blocked_pre = 0.0

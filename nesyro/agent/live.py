@@ -132,6 +132,9 @@ class LivePrinter:
         self.c.print(table)
         split = ", ".join(f"{k} {v:.2f}s" for k, v in sorted(t.costs.seconds.items()))
         self.c.print(f"time by part: {split or '-'}")
+        if t.lc_mode is not None:
+            lc_min = f" (accepts LC ≥ {t.lc_min:g})" if t.lc_min is not None else ""
+            self.c.print(f"LC mode: {t.lc_mode}{lc_min}", highlight=False)
         if t.root is not None and t.root.status not in ("grounded", "generated"):
             self.c.print(
                 f"[yellow]policy not grounded:[/] {t.root.status} — {t.root.reason}",

@@ -21,6 +21,7 @@ from typing import Any
 from nesyro.agent.calibrate import shipped_epsilon
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.execute import execute
+from nesyro.agent.lc_probabilistic import LCCache
 from nesyro.agent.trace import (
     EpisodeTrace,
     ExecutedStep,
@@ -28,7 +29,6 @@ from nesyro.agent.trace import (
     SkillValidation,
     VerificationRound,
 )
-from nesyro.agent.lc_probabilistic import LCCache
 from nesyro.agent.validation import (
     LC_MODES,
     ProbeGoal,

@@ -44,7 +44,6 @@ from nesyro.symbolic.pddl import planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, PlannerTimeout, Unsolvable
 from nesyro.symbolic.spec import TaskSpec, parse_goal
 
-
 #: The LC modes, in the order the docs name them.
 LC_MODES = ("paper", "strict", "probabilistic")
 

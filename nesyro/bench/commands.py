@@ -55,6 +55,14 @@ def bench_cmd(
         str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
     ] = None,
     noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
+    lc: Annotated[
+        str,
+        typer.Option(
+            "--lc",
+            help="LC mode of the NeSyRo variants: paper, strict or probabilistic "
+            "(one database per mode)",
+        ),
+    ] = "strict",
     retry_errors: Annotated[
         bool, typer.Option("--retry-errors", help="run stored error episodes again")
     ] = False,
@@ -88,6 +96,7 @@ def bench_cmd(
             fault_rate=faults,
             retry_errors=retry_errors,
             csc=csc_model,
+            lc=lc,
         )
     except (StoreError, SweepError, ValueError) as e:
         _fail(str(e))

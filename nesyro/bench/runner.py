@@ -65,6 +65,7 @@ class SweepConfig:
     epsilon: float | None = None
     planner_timeout: float = 30.0
     csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
+    lc: str = "strict"  # the LC mode of the NeSyRo variants (paper | strict | probabilistic)
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
 
@@ -113,9 +114,9 @@ class NesyroWorkbench:
             csc.calls = 0  # the trace reports this counter as the episode's CSC calls
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
         config = (
-            NeSyRoConfig()
+            NeSyRoConfig(lc=self.config.lc)
             if self.config.epsilon is None
-            else NeSyRoConfig(epsilon=self.config.epsilon)
+            else NeSyRoConfig(epsilon=self.config.epsilon, lc=self.config.lc)
         )
         return make_agent(
             key.method,
@@ -256,6 +257,7 @@ def run_sweep(
     retry_errors: bool = False,
     factory: str | None = None,
     csc: str = "embedded",
+    lc: str = "strict",
 ) -> SweepSummary:
     """Run the keys not yet in ``db_path`` and store each result as it arrives.
 
@@ -266,19 +268,25 @@ def run_sweep(
     set up or die; the rows stored until then stay.
 
     A row's identity is its key plus the writer and CSC model names; ε and the fault rate are
-    not part of it (unless the writer's name records them), so sweep each ε or fault rate
-    into its own database. ``factory`` replaces the real agents (``"module:callable"``, see
+    not part of it (unless the writer's name records them), so sweep each ε, fault rate or
+    LC mode (``lc``: paper, strict or probabilistic; recorded in every trace) into its own
+    database. ``factory`` replaces the real agents (``"module:callable"``, see
     :class:`SweepConfig`).
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
     if not 0.0 <= fault_rate <= 1.0:
         raise ValueError(f"fault rate must be in [0, 1], got {fault_rate}")
+    from nesyro.agent.validation import LC_MODES
+
+    if lc not in LC_MODES:
+        raise ValueError(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
     config = SweepConfig(
         no_csc=no_csc,
         fault_rate=float(fault_rate),
         epsilon=epsilon,
         csc=csc,
+        lc=lc,
         **({"factory": factory} if factory else {}),
     )
     keys = list(dict.fromkeys(keys))

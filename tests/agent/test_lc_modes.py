@@ -121,7 +121,7 @@ def test_paper_refuses_a_known_false_precondition_and_an_unchecked_identity(env,
 
 # -- probabilistic: exact values -----------------------------------------------------------
 def test_priors_are_declared_by_the_domain(env):
-    b = belief(env, unknown=[Atom("is_a", ("tomato_1", "tomato")), Atom("is_a", ("tomato_1", "die"))])
+    b = belief(env, unknown=[Atom("is_a", ("tomato_1", c)) for c in ("tomato", "die")])
     assert atom_prior(env.domain, locked(TOP), b) == 0.4
     assert atom_prior(env.domain, Atom("is_a", ("tomato_1", "tomato")), b) == 0.6  # looks like one
     assert atom_prior(env.domain, Atom("is_a", ("tomato_1", "die")), b) == 0.05  # does not
