@@ -290,3 +290,36 @@ def test_paper_mode_forces_a_locked_drawer_the_others_probe_first(fd):
     # a permissive threshold lets the probabilistic mode act on a 0.6 chance, like paper
     lax = _agent(fd, "probabilistic", lc_min=0.5).run(env, "interaction-one", "high", seed)
     assert lax.trajectory[0].call == paper.trajectory[0].call and not lax.trajectory[0].probe
+
+
+# -- the command line ----------------------------------------------------------------------
+def _cli(*args: str):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "nesyro.cli", *args], capture_output=True,
+                          text=True, timeout=300)
+
+
+def test_cli_run_and_bench_take_the_lc_mode(tmp_path):
+    import json
+
+    from nesyro.bench.store import rows_from
+
+    bad = _cli("run", "--lc", "fuzzy")
+    assert bad.returncode == 2 and "unknown LC mode" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+    trace = tmp_path / "t.json"
+    res = _cli("run", "--method", "nesyro-no-csc", "--task", "interaction-one", "--level",
+               "high", "--lc", "probabilistic", "--quiet", "--no-episode", "--trace", str(trace))
+    assert res.returncode == 0, res.stderr
+    assert "LC mode: probabilistic (accepts LC ≥ 0.9)" in res.stdout
+    assert json.loads(trace.read_text())["lc_mode"] == "probabilistic"
+    db = tmp_path / "paper.sqlite"
+    res = _cli("bench", "--env", "tabletop", "--methods", "nesyro-no-csc", "--levels", "high",
+               "--trials", "1", "--tasks", "interaction-one", "--lc", "paper", "--executor",
+               "serial", "--no-csc", "--db", str(db))
+    assert res.returncode == 0, res.stderr
+    (row,) = rows_from([db], with_trace=True)
+    assert row["trace"]["lc_mode"] == "paper"
+    assert _cli("bench", "--lc", "fuzzy", "--db", str(db)).returncode == 2
