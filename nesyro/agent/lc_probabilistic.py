@@ -21,7 +21,9 @@ hypotheses (default 256) are drawn from the priors with a seed fixed by the epis
 and the atoms, so the value is deterministic. Planner answers are cached per hypothesis (the
 belief it plans from and the goal) in an :class:`LCCache`, shared within an episode: equal
 hypotheses — sampled twice, or met again when a policy is validated after a refinement — cost
-one planner call.
+one planner call. A hypothesis under which the policy's own later calls reach the goal (each
+one's preconditions and hazard negations hold, the goal holds at the end) needs no planner
+call at all: that route is the plan.
 
 Atoms without a prior (``prior=None``) are not guessed: they stay unknown in every hypothesis,
 so a precondition or hazard on one fails as in the strict mode. A planner timeout or error in
@@ -218,6 +220,9 @@ def probabilistic_lc(
                for it in goal):
             outcomes.append((values, w, False))  # a static goal literal: no plan can make it
             continue
+        if _policy_reaches(domain, objects, plan_from, rest, goal):
+            outcomes.append((values, w, True))  # the policy's own route is a plan: no search
+            continue
         reached = cache.reachable(domain, objects, plan_from, goal, planner)
         if reached is None:
             undecided = True
@@ -243,6 +248,35 @@ def probabilistic_lc(
         status = "unreachable"
     return ProbabilisticLC(value, atoms, unpriored, mass, exact, len(hyps), planner_calls, (),
                            status)
+
+
+def _policy_reaches(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    rest: Sequence[SkillCall],
+    goal: Sequence[GoalItem],
+) -> bool:
+    """Does the rest of the policy itself reach the goal from ``belief`` (every call's
+    preconditions and hazard negations known, the goal known at the end)? Then it is the plan
+    the planner would be asked for; otherwise the planner looks for another route."""
+    if not rest or not all(isinstance(it, GLit | Know) for it in goal):
+        return False
+    sensed: set[Atom] = set()
+    for call in rest:
+        try:
+            g = domain.ground(call.skill, call.args, objects)
+        except DomainError:
+            return False
+        if not all(belief.knows(lt) for lt in (*g.pre, *g.safety)):
+            return False
+        belief = belief.assume(g.effects)
+        sensed |= set(g.senses)
+    return all(
+        belief.knows(it) if isinstance(it, GLit)
+        else it.atom in sensed or belief.value(it.atom) is not Truth.UNKNOWN
+        for it in goal
+    )
 
 
 def _failure_mass(

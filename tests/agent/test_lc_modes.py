@@ -206,24 +206,41 @@ def test_sampling_above_the_bound_is_seeded(env, fd):
 
 
 def test_planner_answers_are_cached_per_hypothesis(env, fd):
-    b = belief(env, unknown=[locked(TOP), locked(MIDDLE)])
-    goal = (drawer_open(TOP), drawer_open(MIDDLE))
+    """No later calls to follow: the planner decides reachability for each hypothesis that
+    passes the skill's own checks, once. Goal: the top drawer open and the middle one empty
+    (unknown, prior 0.5; if it is not, nothing known lies in it to take out)."""
+    empty = Atom("empty", (MIDDLE,))
+    b = belief(env, unknown=[locked(TOP), empty])
+    goal = (drawer_open(TOP), GLit(empty))
     counting, cache = CountingPlanner(fd), LCCache()
     first = logic_confidence(env.domain, env.objects, b, open_(TOP), goal, counting,
-                             (open_(MIDDLE),), mode="probabilistic", cache=cache)
+                             mode="probabilistic", cache=cache)
+    assert first.value == pytest.approx(0.6 * 0.5)
     # hypotheses with a locked top drawer fail on the hazard: only 2 of 4 reach the planner
     assert first.planner_calls == counting.solves == 2
     second = logic_confidence(env.domain, env.objects, b, open_(TOP), goal, counting,
-                              (open_(MIDDLE),), mode="probabilistic", cache=cache)
+                              mode="probabilistic", cache=cache)
     assert second.planner_calls == 0 and counting.solves == 2 and cache.hits == 2
     assert second.value == first.value
-    # 500 samples over 3 atoms: at most 8 distinct hypotheses, so at most 8 planner calls
-    b3 = belief(env, unknown=[locked(TOP), locked(MIDDLE), LIT])
+    # 500 samples over 3 atoms: at most 8 distinct hypotheses; only those with the light on
+    # and the top drawer unlocked get as far as the planner, and each is asked once
+    b3 = belief(env, unknown=[locked(TOP), empty, LIT])
     counting.solves = 0
     sampled = logic_confidence(env.domain, env.objects, b3, open_(TOP), goal, counting,
-                               (open_(MIDDLE),), mode="probabilistic", cache=LCCache(),
-                               bound=2, samples=500)
-    assert 0 < sampled.planner_calls == counting.solves <= 4  # lit ∧ ¬locked(top) only
+                               mode="probabilistic", cache=LCCache(), bound=2, samples=500)
+    assert "sampled" in sampled.feedback
+    assert sampled.planner_calls == counting.solves == 2
+
+
+def test_the_policy_route_is_a_plan_without_the_planner(env, fd):
+    b = belief(env, unknown=[locked(TOP), locked(MIDDLE)])
+    goal = (drawer_open(TOP), drawer_open(MIDDLE))
+    counting = CountingPlanner(fd)
+    res = logic_confidence(env.domain, env.objects, b, open_(TOP), goal, counting,
+                           (open_(MIDDLE),), mode="probabilistic", cache=LCCache())
+    assert res.value == pytest.approx(0.36)
+    # only the hypothesis "top unlocked, middle locked" needs a search (which finds nothing)
+    assert res.planner_calls == counting.solves == 1
 
 
 def test_a_planner_timeout_leaves_every_mode_undecided(env):
