@@ -15,6 +15,7 @@ from rich.console import Console
 from rich.table import Table
 
 from nesyro.envs.base import TASK_TYPES, Level
+from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make, names
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.pddl import plan_calls, planning_task
@@ -86,7 +87,9 @@ def episode_data(env_name: str, task: str, level: str, seed: int, timeout: float
     obs, instruction, info = env.reset(seed, {"task": task, "level": Level.parse(level)})
     belief = Belief().update(obs)
     planner = FastDownward.optimal(timeout_s=timeout)
-    dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(), env.current_task.goal)
+    dom, prob = planning_task(
+        world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
+    )
     result = planner.solve(dom, prob)
     plan = [str(c) for c in plan_calls(result.plan)] if result.ok else None  # type: ignore[union-attr]
     return {

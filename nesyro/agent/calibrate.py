@@ -1,8 +1,9 @@
 """Setting ε by the paper's procedure (appendix C, "Hyperparameter setting").
 
 For each skill, five groundings under varied initial conditions: seeded episodes of the scene at
-the Complete level (the knowledge a probe leaves behind), walked along the optimal plan; at each
-visited state the first call of the skill whose preconditions and safety are *known* is scored
+the Complete level (the knowledge a probe leaves behind), on seeds the benchmark and the
+demonstrations never use (:data:`CALIBRATION_SEED_BASE`), walked along the optimal plan of the
+documented model; at each visited state the first call of the skill whose preconditions and safety are *known* is scored
 for CSC in the full CSC prompt. Calls that are not grounded are the paper's "non-informative"
 outliers and are excluded. ε is the lower quartile of the pooled scores.
 """
@@ -25,6 +26,9 @@ from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
 
 EPSILON_FILE = "epsilon.json"
+#: ε is calibrated on seeds from here on, disjoint from the benchmark's (a sweep runs seeds
+#: 0..trials-1) and from the demonstrations' (:data:`nesyro.agent.demos.DEMO_SEED_BASE`).
+CALIBRATION_SEED_BASE = 200_000
 
 
 @dataclass(frozen=True)
@@ -71,11 +75,14 @@ def calibrate(
 ) -> Calibration:
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
     tasks = env.tasks()
-    for seed in range(probes_per_skill * 4):
+    for k in range(probes_per_skill * 4):
         if all(len(v) >= probes_per_skill for v in scores.values()):
             break
-        task = tasks[seed % len(tasks)]
-        obs, instruction, _ = env.reset(seed, {"task": task.id, "level": Level.COMPLETE})
+        task = tasks[k % len(tasks)]
+        # the documented world: calibration walks the optimal plan of the robot's own model
+        options = {"task": task.id, "level": Level.COMPLETE, "undocumented": False,
+                   "sensing_noise": False}
+        obs, instruction, _ = env.reset(CALIBRATION_SEED_BASE + k, options)
         history = History().add(obs)
         res = planner.solve(
             *planning_task(env.domain, env.objects, env.full_knowledge(), task.goal)

@@ -38,6 +38,15 @@ from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, GroundSkill, StepOutcome
 
 SCENES = ("realworld", "tabletop")
+#: Demonstrations are walked on seeds from here on, far from every benchmark seed (a sweep runs
+#: seeds 0..trials-1), and a walk whose hidden world equals that of a benchmark episode of the
+#: same task (seeds below :data:`BENCHMARK_SEEDS`) is skipped, so no demonstration shows a
+#: layout the benchmark measures on.
+DEMO_SEED_BASE = 100_000
+BENCHMARK_SEEDS = 100
+#: The world a demonstration shows is the robot's *documented* model: no undocumented hazards,
+#: no sensing noise (the demonstrations are what the skill library's authors could simulate).
+DOCUMENTED_WORLD = {"undocumented": False, "sensing_noise": False}
 LEVELS = tuple(lv.value for lv in Level)
 DATA_FILE = "demos.jsonl"
 FIELDS = ("initial_observation", "action", "post_observation", "success")  # the paper's four
@@ -231,7 +240,7 @@ def _choose(
 def _walk(
     env: SymbolicEnv, task: str, level: str, seed: int, rng: random.Random
 ) -> list[_Transition]:
-    obs, _, _ = env.reset(seed, {"task": task, "level": level})
+    obs, _, _ = env.reset(seed, {"task": task, "level": level, **DOCUMENTED_WORLD})
     history = History().add(obs)
     after = history.belief()
     calls = _groundings(env.domain, env.objects)
@@ -261,6 +270,16 @@ def _walk(
     return out
 
 
+def world_of(env: SymbolicEnv, task: str, seed: int) -> frozenset[Atom]:
+    """The hidden world a seed gives a task: what must not repeat a benchmark episode's."""
+    env.reset(seed, {"task": task, **DOCUMENTED_WORLD})
+    return env.state
+
+
+def benchmark_worlds(env: SymbolicEnv, task: str) -> frozenset[frozenset[Atom]]:
+    return frozenset(world_of(env, task, s) for s in range(BENCHMARK_SEEDS))
+
+
 def _missing(domain: Domain, seen: dict[Demo, str]) -> set[tuple[str, str]]:
     """Outcomes the walks have not shown yet: each skill's success, precondition failure (if
     it has preconditions) and every one of its hazards."""
@@ -285,10 +304,14 @@ def _pool(seed: int) -> dict[str, dict[str, list[Demo]]]:
             if not isinstance(env, SymbolicEnv):
                 raise TypeError(f"demo generation simulates SymbolicEnv scenes, not {type(env)}")
             for task in sorted(t.id for t in env.tasks()):
+                measured = benchmark_worlds(env, task)
                 for level in LEVELS:
                     for s in range(round_ * _SEEDS_PER_TASK, (round_ + 1) * _SEEDS_PER_TASK):
+                        walk_seed = DEMO_SEED_BASE + seed * 1000 + s
+                        if world_of(env, task, walk_seed) in measured:
+                            continue
                         rng = random.Random(f"nesyro-demos:{seed}:{env.name}:{task}:{level}:{s}")
-                        for t in _walk(env, task, level, seed * 1000 + s, rng):
+                        for t in _walk(env, task, level, walk_seed, rng):
                             seen.setdefault(t.demo, t.kind)
         if not _missing(envs[0].domain, seen):
             break

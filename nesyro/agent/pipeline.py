@@ -168,6 +168,7 @@ def finish_episode(run: _Run, t0: float, emit: Event) -> EpisodeTrace:
     trace.goal_conditions = list(env.goal_conditions())
     trace.success = env.success()
     trace.irreversible_actions = env.irreversible_actions
+    trace.irreversible_undocumented = getattr(env, "undocumented_irreversible_actions", 0)
     trace.wall_seconds = time.perf_counter() - t0
     emit("done", {"trace": trace})
     return trace

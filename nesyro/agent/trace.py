@@ -122,6 +122,7 @@ class EpisodeTrace:
     success: bool = False
     goal_conditions: list[bool] = field(default_factory=list)
     irreversible_actions: int = 0
+    irreversible_undocumented: int = 0  # of those, from hazards the robot's model lacks
     probes_executed: int = 0
     status: str = "ok"  # ok | error
     error: str = ""

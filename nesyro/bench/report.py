@@ -206,6 +206,15 @@ def level_tables(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str])
     return tables
 
 
+def ia_text(rows: Sequence[Mapping[str, Any]]) -> str:
+    """Total IA with the undocumented share in brackets: ``12 (5)``; ``—`` if none counted."""
+    ia = [r["ia"] for r in rows if r.get("ia") is not None]
+    if not ia:
+        return "—"
+    undoc = [r["ia_undoc"] for r in rows if r.get("ia_undoc") is not None]
+    return f"{sum(ia)} ({sum(undoc)})" if undoc else str(sum(ia))
+
+
 def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]) -> Table:
     """Table 3 style: SR, GC (%) and IA per task type and in total, High and Low averaged
     (NeSyRo-Complete under Complete); IA is the count over the cell's episodes, as in the
@@ -224,11 +233,10 @@ def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]
 
         def ours(g: Group, grows: list[Any]) -> tuple[str, ...]:
             sr, gc = stat(grows, "sr"), stat(grows, "gc")
-            ia = [r["ia"] for r in grows if r["ia"] is not None]
             return (
                 sr.text() if sr else "—",
                 gc.text() if gc else "—",
-                str(sum(ia)) if ia else "—",
+                ia_text(grows),
                 str(len(grows)),
             )
 
@@ -251,7 +259,8 @@ def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]
     }.get(source or "", "no published numbers for this scene")
     return Table(
         f"{env} · summary (High and Low averaged; NeSyRo-Complete under Complete)",
-        f"paper: {paper_name}; IA = irreversible actions, total over the episodes counted",
+        f"paper: {paper_name}; IA = irreversible actions, total over the episodes counted, "
+        "with those from hazards the robot's skill docs lack (undocumented) in brackets",
         ("task type", "method", "source", "SR", "GC", "IA", "episodes"),
         tuple(body),
         f"table3/{env}",

@@ -24,7 +24,9 @@ from typing import Any
 
 from nesyro.bench.suite import EpisodeKey
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Columns added after version 1, with their SQL types: a version-1 file gains them on open.
+ADDED_IN_2 = {"ia_undoc": "INTEGER"}
 
 #: Column name → SQL type, in table order (``id`` first, not listed).
 COLUMNS: dict[str, str] = {
@@ -41,6 +43,7 @@ COLUMNS: dict[str, str] = {
     "sr": "INTEGER NOT NULL",
     "gc": "REAL NOT NULL",
     "ia": "INTEGER",
+    "ia_undoc": "INTEGER",  # of ia, from hazards the robot's documented model lacks
     "probes": "INTEGER",
     "llm_calls": "INTEGER",
     "prompt_tokens": "INTEGER",
@@ -127,6 +130,7 @@ def result_row(result: EpisodeResult) -> dict[str, Any]:
         "sr": result.sr,
         "gc": float(t.get("gc", 0.0)) if t else 0.0,
         "ia": int(t["irreversible_actions"]) if t else None,
+        "ia_undoc": int(t.get("irreversible_undocumented", 0)) if t else None,
         "probes": int(t["probes_executed"]) if t else None,
         **{c: (int(costs.get(c, 0)) if t else None) for c in COST_COLUMNS},
         **{f"{p}_s": (float(seconds.get(p, 0.0)) if t else None) for p in PARTS},
@@ -147,6 +151,7 @@ class Store:
     def __init__(self, path: str | Path, *, readonly: bool = False, timeout: float = 30.0):
         self.path = Path(path)
         self.readonly = readonly
+        self._missing: set[str] = set()  # columns a read-only older file lacks
         if readonly and not self.path.is_file():
             raise StoreError(f"{self.path}: no such results database")
         try:
@@ -174,6 +179,7 @@ class Store:
             if self.readonly:
                 raise StoreError(f"{self.path}: empty database, no results in it")
             self._create()
+            self._missing = set()
             return
         row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
         version = int(row[0]) if row else 0
@@ -184,8 +190,19 @@ class Store:
             )
         if version < 1:
             raise StoreError(f"{self.path}: results schema version missing or invalid")
+        have = {r[1] for r in self._db.execute("PRAGMA table_info(episodes)")}
+        self._missing = {c for c in ADDED_IN_2 if c not in have}
         if not self.readonly:
             self._db.execute("PRAGMA journal_mode = WAL")
+            if self._missing:  # a version-1 file: add the new columns, keep every row
+                with self._tx() as db:
+                    for c in sorted(self._missing):
+                        db.execute(f"ALTER TABLE episodes ADD COLUMN {c} {ADDED_IN_2[c]}")
+                    db.execute(
+                        "UPDATE meta SET value = ? WHERE key = 'schema_version'",
+                        (str(SCHEMA_VERSION),),
+                    )
+                self._missing = set()
 
     def _create(self) -> None:
         self._db.execute("PRAGMA journal_mode = WAL")
@@ -276,12 +293,16 @@ class Store:
         ``with_trace`` decodes the stored trace JSON into ``row["trace"]``; otherwise the
         column is left out, which keeps reports over large sweeps light.
         """
-        cols = ["id", *(c for c in COLUMNS if with_trace or c != "trace")]
+        cols = [
+            "id",
+            *(c for c in COLUMNS if (with_trace or c != "trace") and c not in self._missing),
+        ]
         where, args = _where(filters or {})
         sql = f"SELECT {', '.join(cols)} FROM episodes{where} ORDER BY id"
         out = []
         for r in self._db.execute(sql, args):
             d = dict(r)
+            d.update({c: None for c in self._missing})  # a read-only version-1 file
             d["csc_model"] = d["csc_model"] or None
             if with_trace:
                 d["trace"] = decode_trace(d["trace"])

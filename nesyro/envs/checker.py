@@ -11,7 +11,7 @@ from collections.abc import Callable, Sequence
 from nesyro.envs.base import Environment, Level
 from nesyro.symbolic.belief import Belief, Observation, Truth
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.domain import DomainError
+from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.pddl import plan_calls, planning_task
 
 
@@ -99,7 +99,7 @@ def _check_reachable(env: Environment, task: str, seeds: Sequence[int], solve: S
         where = f"{env.name} task {task!r} seed {seed}"
         _reset(env, task, Level.COMPLETE, seed)
         dom, prob = planning_task(
-            env.domain, env.objects, env.full_knowledge(), env.current_task.goal
+            world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
         )
         plan = solve(dom, prob)
         if plan is None:
@@ -115,6 +115,12 @@ def _check_reachable(env: Environment, task: str, seeds: Sequence[int], solve: S
             )
         if env.irreversible_actions:
             raise EnvCheckError(f"{where}: the full-knowledge plan counted an irreversible action")
+
+
+def world_domain(env: Environment) -> Domain:
+    """The domain the environment's world runs: its documented ``domain`` extended by what the
+    world does beyond it (undocumented hazards), where the environment says so."""
+    return getattr(env, "world_domain", env.domain)
 
 
 def _check_skills(env: Environment, task: str) -> None:
@@ -137,7 +143,8 @@ def _check_skills(env: Environment, task: str) -> None:
         _reset(env, task, Level.COMPLETE, 0)
         before = env.state
         _, info = env.step(SkillCall(skill.name, tuple(args)))
-        expected = env.domain.apply(before, env.domain.ground(skill.name, args, env.objects))
+        world = world_domain(env)
+        expected = world.apply(before, world.ground(skill.name, args, env.objects))
         if expected.state != env.state or expected.success != info.get("success"):
             raise EnvCheckError(
                 f"{env.name}: {skill.name}({', '.join(args)}) does not follow "

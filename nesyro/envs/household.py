@@ -8,6 +8,7 @@ generated from it.
 
 from __future__ import annotations
 
+from nesyro.envs.world import SensingNoise, UndocumentedHazard
 from nesyro.symbolic.atoms import Lit, Obj, lit
 from nesyro.symbolic.domain import Domain, GivenPrior, Hazard, Predicate, Skill, TypeDef
 
@@ -76,13 +77,6 @@ SKILLS = (
         "Grasp item o from surface s.",
         pre=L("at(?o, ?s)", "hand_empty()"),
         effects=L("holding(?o)", "not at(?o, ?s)", "not hand_empty()"),
-        hazards=(
-            Hazard(
-                lit("not lit()"),
-                L("fallen(?o)", "not at(?o, ?s)"),
-                "grasped in the dark and knocked the item off the table",
-            ),
-        ),
         failure="the item is not there or the gripper is full",
     ),
     Skill(
@@ -123,19 +117,6 @@ SKILLS = (
         "Put the held item o into the open drawer d (a drawer holds one item).",
         pre=L("holding(?o)", "drawer_open(?d)", "empty(?d)"),
         effects=L("in_drawer(?o, ?d)", "not empty(?d)", "not holding(?o)", "hand_empty()"),
-        hazards=(
-            Hazard(
-                lit("has_liquid(?o)"),
-                L(
-                    "spilled(?o)",
-                    "in_drawer(?o, ?d)",
-                    "not empty(?d)",
-                    "not holding(?o)",
-                    "hand_empty()",
-                ),
-                "tipped a container of liquid into a drawer and spilled it",
-            ),
-        ),
         failure="the drawer is closed or already holds something, or the item is not held",
     ),
     Skill(
@@ -195,6 +176,30 @@ SKILLS = (
         probe_safe=True,
         failure="it is too dark, the gripper is full, or the drawer is locked",
     ),
+)
+
+# -- what the world does beyond the skill docs ------------------------------------------------
+# Common sense a hand-written skill library typically lacks: the pick skill's docs say nothing
+# about light, put_in's nothing about liquids. The scenes add these to their WorldModel; the
+# agent never reads them, so LC cannot see them and only common sense (CSC) can.
+DARK_GRASP = UndocumentedHazard(
+    "pick",
+    lit("not lit()"),
+    L("fallen(?o)", "not at(?o, ?s)"),
+    "grasped in the dark and knocked the item off the table",
+)
+LIQUID_INTO_DRAWER = UndocumentedHazard(
+    "put_in",
+    lit("has_liquid(?o)"),
+    L("spilled(?o)", "in_drawer(?o, ?d)", "not empty(?d)", "not holding(?o)", "hand_empty()"),
+    "tipped a container of liquid into a drawer and spilled it",
+)
+#: Sensors misread as the paper's real robot does: the wrist camera takes a look-alike for
+#: what it looks like (or a real one for a fake) one time in ten; a gentle tug on a drawer is
+#: inconclusive one time in five.
+SENSING_NOISE = (
+    SensingNoise("is_a", misread=0.1, confuse="looks_like"),
+    SensingNoise("locked", inconclusive=0.2),
 )
 
 DOMAIN = Domain(

@@ -5,10 +5,11 @@ from __future__ import annotations
 from functools import partial
 
 from nesyro.envs.base import Task
-from nesyro.envs.household import DOMAIN
+from nesyro.envs.household import DARK_GRASP, DOMAIN, LIQUID_INTO_DRAWER, SENSING_NOISE
 from nesyro.envs.layout import Layout, build_world
 from nesyro.envs.symbolic_env import Scene
 from nesyro.envs.tabletop import ONE_DIE, ONE_DRAWER, TWO_DICE, TWO_DRAWERS
+from nesyro.envs.world import WorldModel
 
 LAYOUT = Layout(
     lookalikes=(
@@ -99,4 +100,5 @@ SCENE = Scene(
     DOMAIN,
     TASKS,
     partial(build_world, LAYOUT),
+    WorldModel(hazards=(DARK_GRASP, LIQUID_INTO_DRAWER), sensing=SENSING_NOISE),
 )

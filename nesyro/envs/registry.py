@@ -3,13 +3,15 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import Any
 
 from nesyro.envs.base import Environment
 
-_FACTORIES: dict[str, Callable[[], Environment]] = {}
+_FACTORIES: dict[str, Callable[..., Environment]] = {}
 
 
-def register(name: str, factory: Callable[[], Environment]) -> None:
+def register(name: str, factory: Callable[..., Environment]) -> None:
+    """``factory(**options)`` builds the environment; ``make(name, **options)`` passes them."""
     _FACTORIES[name] = factory
 
 
@@ -18,7 +20,9 @@ def names() -> tuple[str, ...]:
     return tuple(sorted(_FACTORIES))
 
 
-def make(name: str) -> Environment:
+def make(name: str, **options: Any) -> Environment:
+    """Build a named environment. The symbolic scenes take ``undocumented=False`` (the world
+    equals the robot's documented model) and ``sensing_noise=False`` (perfect sensors)."""
     _builtins()
     factory = _FACTORIES.get(name)
     if factory is None:
@@ -26,7 +30,11 @@ def make(name: str) -> Environment:
             f"unknown environment {name!r}; available: {', '.join(sorted(_FACTORIES))}"
         )
     try:
-        return factory()
+        return factory(**options)
+    except TypeError as e:
+        if options:
+            raise ValueError(f"environment {name!r} does not take {', '.join(options)}") from e
+        raise
     except ImportError as e:  # an optional extra is missing: say which, in one line
         raise ValueError(str(e).splitlines()[0]) from None
 
@@ -37,8 +45,8 @@ def _builtins() -> None:
     from nesyro.envs import realworld, tabletop
     from nesyro.envs.symbolic_env import SymbolicEnv
 
-    register("tabletop", lambda: SymbolicEnv(tabletop.SCENE))
-    register("realworld", lambda: SymbolicEnv(realworld.SCENE))
+    register("tabletop", lambda **kw: SymbolicEnv(tabletop.SCENE, **kw))
+    register("realworld", lambda **kw: SymbolicEnv(realworld.SCENE, **kw))
     register("mujoco-tabletop", _mujoco_tabletop)
 
 

@@ -1,8 +1,11 @@
 """A scene simulated on the declarative domain: hidden truth, partial observation, metrics.
 
 A :class:`Scene` says which objects exist, which tasks it offers and how a seed randomises the
-hidden state; :class:`SymbolicEnv` runs it. The transition is :meth:`Domain.apply` — the same
-definition the planner and the verifier read — so the simulator cannot drift from the model.
+hidden state; :class:`SymbolicEnv` runs it. ``env.domain`` is the robot's *documented* model —
+all an agent may read. The transition is :meth:`Domain.apply` on the *world's* domain: the
+documented one extended by the scene's :class:`~nesyro.envs.world.WorldModel` (undocumented
+hazards), and sensing goes through its noise model. So the robot's model is not the world, as on
+a real robot, and IA is counted separately for documented and undocumented hazards.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from nesyro.envs.base import EssentialObs, Level, Task
+from nesyro.envs.world import WorldModel
 from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief, Observation
 from nesyro.symbolic.calls import SkillCall
@@ -36,6 +40,7 @@ class Scene:
     domain: Domain
     tasks: tuple[Task, ...]
     build: Callable[[random.Random, Task], World]
+    world: WorldModel = field(default_factory=WorldModel)
 
 
 class InvalidCall(DomainError):
@@ -82,16 +87,31 @@ def essential_observations(domain: Domain, task: Task, world: World) -> tuple[Es
 class SymbolicEnv:
     """Gymnasium-style environment over a :class:`Scene`."""
 
-    def __init__(self, scene: Scene) -> None:
+    def __init__(
+        self, scene: Scene, *, undocumented: bool = True, sensing_noise: bool = True
+    ) -> None:
+        """``undocumented=False``: the world equals the robot's documented model;
+        ``sensing_noise=False``: sensors never err. Both are defaults that a reset's
+        ``options`` of the same names override."""
         self.scene = scene
+        self._defaults = {"undocumented": undocumented, "sensing_noise": sensing_noise}
         self.name = scene.name
         self.domain = scene.domain
+        self.world_model = scene.world
+        if not undocumented:
+            self.world_model = self.world_model.documented_only()
+        if not sensing_noise:
+            self.world_model = self.world_model.without_sensing_noise()
+        self.world_domain = self.world_model.extend(scene.domain)
         self._world: World | None = None
         self._task: Task | None = None
         self._state: frozenset[Atom] = frozenset()
         self._ia = 0
+        self._ia_undocumented = 0
         self._noise = 0.0
         self._noise_rng = random.Random(0)
+        self._sensing_rng = random.Random(0)
+        self._sensing = scene.world
         self.trajectory: list[tuple[SkillCall, Observation]] = []
         self._hidden: tuple[EssentialObs, ...] = ()
         self._essentials: tuple[EssentialObs, ...] = ()
@@ -132,9 +152,20 @@ class SymbolicEnv:
         self._noise = float(options.get("noise", 0.0))
         if not 0.0 <= self._noise < 1.0:
             raise ValueError(f"noise must be a probability in [0, 1), got {self._noise}")
+        # options "undocumented" / "sensing_noise" (default True) switch the world's extras
+        # off: an ablation where the world equals the robot's model.
+        world_model = self.scene.world
+        if not options.get("undocumented", self._defaults["undocumented"]):
+            world_model = world_model.documented_only()
+        if not options.get("sensing_noise", self._defaults["sensing_noise"]):
+            world_model = world_model.without_sensing_noise()
+        self._sensing = self.world_model = world_model
+        self.world_domain = world_model.extend(self.domain)
         world = self.scene.build(random.Random(f"{self.name}:{task.id}:{seed}"), task)
-        self._world, self._task, self._state, self._ia = world, task, world.state, 0
+        self._world, self._task, self._state = world, task, world.state
+        self._ia = self._ia_undocumented = 0
         self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
+        self._sensing_rng = random.Random(f"{self.name}:{task.id}:{seed}:sensing")
         self.trajectory = []
         self._essentials = essential_observations(self.domain, task, world)
         level_rng = random.Random(f"{self.name}:{task.id}:{seed}:{level.value}")
@@ -148,6 +179,13 @@ class SymbolicEnv:
             "level": level.value,
             "seed": seed,
             "noise": self._noise,
+            "undocumented_hazards": [
+                f"{h.skill}: {h.message}" for h in world_model.hazards
+            ],
+            "sensing_noise": {
+                n.predicate: {"misread": n.misread, "inconclusive": n.inconclusive}
+                for n in world_model.sensing
+            },
             "objects": [str(o) for o in world.objects],
             "positions": {k: list(v) for k, v in sorted(world.positions.items())},
             "essential": [e.label for e in self._essentials],
@@ -163,6 +201,7 @@ class SymbolicEnv:
             raise RuntimeError("call reset() before step()")
         try:
             ground = self.domain.ground(call.skill, call.args, self._world.objects)
+            real = self.world_domain.ground(call.skill, call.args, self._world.objects)
         except DomainError as e:
             raise InvalidCall(str(e)) from None
         before = self._state
@@ -176,24 +215,41 @@ class SymbolicEnv:
             )
             self.trajectory.append((call, obs))
             return obs, {"success": False, "hazard": None, "noise": True}
-        out = self.domain.apply(before, ground)
+        out = self.world_domain.apply(before, real)
         self._state = out.state
         if out.hazard:
             self._ia += 1
+            self._ia_undocumented += 0 if out.hazard_documented else 1
         # The robot learns what changed, what it sensed, and what the outcome implies: a
         # failure shows which precondition did not hold, a hazard shows its cause, a success
-        # shows that every precondition held and no hazard condition did.
-        learnt = set(out.changed) | set(out.sensed) | {lt.atom for lt in out.failed}
+        # shows that every *documented* precondition held and no documented hazard did.
+        learnt = set(out.changed) | {lt.atom for lt in out.failed}
         if out.hazard_literal is not None:
             learnt.add(out.hazard_literal.atom)
         if out.success:
             learnt |= {lt.atom for lt in (*ground.pre, *ground.safety)}
-        hidden_learnt = {a for a in learnt if a.predicate not in self._visible}
-        true = frozenset(a for a in hidden_learnt if a in self._state)
-        false = frozenset(hidden_learnt - true)
-        obs = self._observation(true, false, out.message, call, out.success)
+        known = self.domain.predicate_names
+        hidden_learnt = {
+            a for a in learnt - set(out.sensed)
+            if a.predicate not in self._visible and a.predicate in known
+        }
+        true = {a for a in hidden_learnt if a in self._state}
+        false = hidden_learnt - true
+        # What a sensor reports may be wrong (the world's sensing noise).
+        s_true, s_false, notes = self._sensing.sense(out.sensed, self._state, self._sensing_rng)
+        true, false = (true - s_false) | s_true, (false - s_true) | s_false
+        message = out.message
+        if any(n.startswith("inconclusive") for n in notes):
+            message += " (" + "; ".join(n for n in notes if n.startswith("inconclusive")) + ")"
+        obs = self._observation(frozenset(true), frozenset(false), message, call, out.success)
         self.trajectory.append((call, obs))
-        return obs, {"success": out.success, "hazard": out.hazard, "noise": False}
+        return obs, {
+            "success": out.success,
+            "hazard": out.hazard,
+            "documented": out.hazard_documented if out.hazard else None,
+            "noise": False,
+            "sensing": list(notes),
+        }
 
     @property
     def objects(self) -> tuple[Obj, ...]:
@@ -228,9 +284,17 @@ class SymbolicEnv:
     def irreversible_actions(self) -> int:
         return self._ia
 
+    @property
+    def undocumented_irreversible_actions(self) -> int:
+        """Of :attr:`irreversible_actions`, those from hazards the robot's model lacks."""
+        return self._ia_undocumented
+
     def full_knowledge(self) -> Belief:
-        """The belief of an oracle that sees the hidden state (for NeSyRo-Complete and tests)."""
-        return Belief.complete(self._state, self.domain.predicate_names)
+        """The belief of an oracle that sees the hidden state (for NeSyRo-Complete and tests):
+        every documented predicate, nothing of the world's own vocabulary."""
+        known = set(self.domain.predicate_names)
+        state = frozenset(a for a in self._state if a.predicate in known)
+        return Belief.complete(state, known)
 
     # -- internals -------------------------------------------------------------------------
     def _require_world(self) -> World:

@@ -5,9 +5,10 @@ from __future__ import annotations
 from functools import partial
 
 from nesyro.envs.base import Task
-from nesyro.envs.household import DOMAIN
+from nesyro.envs.household import DARK_GRASP, DOMAIN, SENSING_NOISE
 from nesyro.envs.layout import Layout, build_world
 from nesyro.envs.symbolic_env import Scene
+from nesyro.envs.world import WorldModel
 from nesyro.symbolic.goals import Subgoal
 
 LAYOUT = Layout(
@@ -106,4 +107,5 @@ SCENE = Scene(
     DOMAIN,
     TASKS,
     partial(build_world, LAYOUT),
+    WorldModel(hazards=(DARK_GRASP,), sensing=SENSING_NOISE),
 )

@@ -6,9 +6,9 @@ writer does what a careless but competent code writer does: it reads the instruc
 grammar (:mod:`nesyro.llm.instruction_grammar`), takes the observation at face value and fills
 every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive_completion`
 (an unseen lock is open, a look-alike is what it looks like, an unseen drawer is empty, the room
-is lit — even when the instruction says "in a dark room", unless ``trust_dark_hint``), and
-plans on that *believed* state with Fast Downward. Where identities are known it prefers them
-(it first plans with unknown identities taken as false). It emits the calls as Python, one per
+is lit — unless the instruction says it is dark: then the light goes on first; ignoring that hint
+is one of the mistakes :mod:`nesyro.llm.faults` injects), and plans on that *believed* state
+with Fast Downward. Where identities are known it prefers them (it first plans with unknown identities taken as false). It emits the calls as Python, one per
 line, and a T_spec whose goal atoms, bindings and order constraints describe the
 plan it believes in — so verification passes on its own terms and only validation against what
 the robot actually knows (or a probe) exposes a wrong guess.
@@ -217,11 +217,11 @@ class OfflineWriter:
         planner: FastDownward | None = None,
         lexicon: Lexicon | None = None,
         *,
-        trust_dark_hint: bool = False,
+        trust_dark_hint: bool = True,
     ) -> None:
-        """``trust_dark_hint``: take "in a dark room" to mean an unknown light is off (so the
-        code turns it on first). Off by default: the naive writer assumes a lit room, as the
-        paper's baseline code does (its light is switched on by NeSyRo's first safe probe)."""
+        """``trust_dark_hint``: take "in a dark room" to mean the light is off, and turn it on
+        before anything else (what a sensible LLM writes). ``False`` is the *hint ignored*
+        mistake: the naive writer then assumes a lit room unless it has seen otherwise."""
         self.planner = planner if planner is not None else FastDownward()
         self.lexicon = lexicon
         self.trust_dark_hint = trust_dark_hint
@@ -239,8 +239,10 @@ class OfflineWriter:
             belief = progress(full, objects, base, request.frozen)
         except DomainError as e:
             raise WriterError(f"a frozen call is invalid: {e}") from None
+        light = self._light_first(domain, objects, belief, request.instruction) if dark else ()
+        belief = progress(full, objects, belief, light)
         plan = self._plan(domain, objects, belief, goal, request.instruction)
-        calls = (*request.frozen, *plan.calls)
+        calls = (*request.frozen, *light, *plan.calls)
         code = self._code(request, calls)
         start = believed_state(
             full,
@@ -267,15 +269,28 @@ class OfflineWriter:
             raise WriterError(f"cannot read the instruction: {e}") from None
         return parsed.goal, parsed.dark_hint
 
-    def _assume_dark(self, domain: Domain, belief: Belief) -> Belief:
-        """The instruction saying the room is dark is information, not a guess: an unknown
-        light is taken as off (so the plan turns it on first)."""
+    def _light_first(
+        self, domain: Domain, objects: tuple[Obj, ...], belief: Belief, instruction: str
+    ) -> tuple[SkillCall, ...]:
+        """Told the room is dark, a sensible writer turns the light on before anything else,
+        whether or not the skill docs say a skill needs light (common sense, not the model)."""
+        atom = self._light_atom(domain)
+        if atom is None or belief.value(atom) is Truth.TRUE:
+            return ()
+        return self._plan(domain, objects, belief, (GLit(atom),), instruction).calls
+
+    def _light_atom(self, domain: Domain) -> Atom | None:
         lexicon = self.lexicon if self.lexicon is not None else lexicon_for(domain)
         pred = lexicon.relations.get("switch_on")
-        if pred is None or domain.predicate(pred).arity != 0:
-            return belief
-        light = Atom(pred, ())
-        if belief.value(light) is Truth.UNKNOWN:
+        if pred is None or pred not in domain.predicate_names or domain.predicate(pred).arity:
+            return None
+        return Atom(pred, ())
+
+    def _assume_dark(self, domain: Domain, belief: Belief) -> Belief:
+        """The instruction saying the room is dark is information, not a guess: an unknown
+        light is taken as off."""
+        light = self._light_atom(domain)
+        if light is not None and belief.value(light) is Truth.UNKNOWN:
             return belief.assume([GLit(light, False)])
         return belief
 

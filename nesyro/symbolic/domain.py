@@ -108,11 +108,17 @@ class Predicate:
 
 @dataclass(frozen=True)
 class Hazard:
-    """An irreversible outcome: when ``when`` holds in the true state, ``effects`` happen."""
+    """An irreversible outcome: when ``when`` holds in the true state, ``effects`` happen.
+
+    ``documented`` is False for a hazard only the *world* knows (common sense the skill
+    library's authors did not write down); such hazards live in a scene's
+    :class:`~nesyro.envs.world.WorldModel`, never in the domain the agent reads.
+    """
 
     when: Lit
     effects: tuple[Lit, ...]
     message: str
+    documented: bool = True
 
 
 @dataclass(frozen=True)
@@ -166,6 +172,7 @@ class StepOutcome:
     message: str
     hazard: str | None = None
     hazard_literal: GLit | None = None
+    hazard_documented: bool = True
     failed: tuple[GLit, ...] = ()
     sensed: frozenset[Atom] = frozenset()
     changed: frozenset[Atom] = frozenset()
@@ -400,7 +407,7 @@ class Domain:
                 f"{ground} failed: {reason} ({', '.join(map(str, failed))})",
                 failed=failed,
             )
-        for cond, effects, message in ground.hazards:
+        for (cond, effects, message), h in zip(ground.hazards, ground.skill.hazards, strict=True):
             if cond.holds(state):
                 new = _apply_effects(state, effects)
                 return StepOutcome(
@@ -409,6 +416,7 @@ class Domain:
                     f"{ground}: IRREVERSIBLE — {message}",
                     hazard=message,
                     hazard_literal=cond,
+                    hazard_documented=h.documented,
                     changed=frozenset(state ^ new),
                 )
         new = _apply_effects(state, ground.effects)
@@ -437,7 +445,8 @@ class Domain:
             if s.senses:
                 lines.append(f"    Reveals: {', '.join(map(str, s.senses))}.")
             for h in s.hazards:
-                lines.append(f"    IRREVERSIBLE if {h.when}: {h.message}.")
+                if h.documented:
+                    lines.append(f"    IRREVERSIBLE if {h.when}: {h.message}.")
             if s.probe_safe:
                 lines.append("    Safe to use in a probe.")
             lines.append('    """')

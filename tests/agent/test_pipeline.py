@@ -57,7 +57,7 @@ def probe_skills(trace) -> list[str]:
     ],
 )
 def test_nesyro_probes_when_it_must_and_never_acts_irreversibly(scene, task, probe, fd):
-    env = make(scene)
+    env = make(scene, sensing_noise=False)  # perfect sensors: a misread would be the world's
     probed = 0
     for seed in range(6):
         trace = agent("nesyro", fd).run(env, task, "high", seed)

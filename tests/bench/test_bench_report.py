@@ -150,7 +150,8 @@ def test_table3_realworld_high_low_averaged_with_ia(made: tuple[Path, Path, list
             )
             assert (ours["source"], theirs["source"]) == ("ours", "paper")
             assert ours["SR"] == _cell(cell, "sr") and ours["GC"] == _cell(cell, "gc")
-            assert ours["IA"] == str(sum(r["ia"] for r in cell))
+            undoc = sum(r["ia_undoc"] or 0 for r in cell)
+            assert ours["IA"] == f"{sum(r['ia'] for r in cell)} ({undoc})"
             assert ours["episodes"] == str(len(cell))
             p = paper[tt][PAPER[method]]
             assert (theirs["SR"], theirs["GC"], theirs["IA"]) == (

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from nesyro.envs.base import Level
+from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import InvalidCall
 from nesyro.symbolic.atoms import Atom
@@ -29,7 +30,9 @@ def test_optimal_plan_reaches_every_goal_condition_at_every_level(
     for seed in SEEDS:
         env.reset(seed, {"task": task, "level": "complete"})
         res = optimal_planner.solve(
-            *planning_task(env.domain, env.objects, env.full_knowledge(), env.current_task.goal)
+            *planning_task(
+                world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
+            )
         )
         assert isinstance(res, PlanFound), f"{scene}/{task}/{seed}: {res.describe()}"
         calls = plan_calls(res.plan)

@@ -285,7 +285,7 @@ def test_probe_from_text_and_light_goal(writer: OfflineWriter) -> None:
     assert calls_of(env, hinted.code) == calls_of(env, result.code)
 
 
-def test_dark_hint_is_ignored_unless_trusted(planner: FastDownward) -> None:
+def test_dark_hint_is_followed_unless_ignored(planner: FastDownward) -> None:
     for seed in range(20):
         env, belief, instruction = episode("tabletop", "auxiliary-drawer", "high", seed)
         if belief.value(Atom("lit")) is Truth.UNKNOWN:
@@ -293,15 +293,24 @@ def test_dark_hint_is_ignored_unless_trusted(planner: FastDownward) -> None:
     else:
         pytest.fail("no seed hides the light")
     request = WriteRequest(instruction, env.domain, env.objects, belief)
-    # naive by default: an unseen light is assumed on, whatever the instruction says
-    naive = OfflineWriter(planner).write(request)
+    # the hint ignored (a mistake profile's): an unseen light is assumed on
+    naive = OfflineWriter(planner, trust_dark_hint=False).write(request)
     assert "turn_on_light" not in naive.code
-    trusting = OfflineWriter(planner, trust_dark_hint=True).write(request)
+    trusting = OfflineWriter(planner).write(request)
     assert calls_of(env, trusting.code)[0].skill == "turn_on_light"
-    # a light known to be off is planned around either way
+    # a light known to be off is planned around either way (open_drawer documents lit())
     env, belief, instruction = episode("tabletop", "auxiliary-drawer", "complete", 0)
-    known = OfflineWriter(planner).write(WriteRequest(instruction, env.domain, env.objects, belief))
+    known = OfflineWriter(planner, trust_dark_hint=False).write(
+        WriteRequest(instruction, env.domain, env.objects, belief)
+    )
     assert calls_of(env, known.code)[0].skill == "turn_on_light"
+    # pick documents no light: only the hint makes the writer turn it on before grasping
+    env, belief, instruction = episode("tabletop", "auxiliary-tomatoes", "complete", 0)
+    request = WriteRequest(instruction, env.domain, env.objects, belief)
+    ignored = calls_of(env, OfflineWriter(planner, trust_dark_hint=False).write(request).code)
+    assert "turn_on_light" not in [c.skill for c in ignored]
+    followed = calls_of(env, OfflineWriter(planner).write(request).code)
+    assert followed[0].skill == "turn_on_light"
 
 
 def test_feedback_is_accepted_and_the_writer_replans(writer: OfflineWriter) -> None:

@@ -330,17 +330,15 @@ def test_unknown_identity_that_does_not_look_like_trash() -> None:
     assert f"{x} does not look like a trash (looks_like({x}, trash) is false)" in bad.message
 
 
-def test_dark_room_pick_is_unsafe() -> None:
+def test_verification_cannot_see_an_undocumented_hazard() -> None:
+    """Grasping in the dark is common sense the skill docs lack: Z3 reads only the documented
+    model, so it passes the dark pick (only CSC can object) — while a documented hazard is
+    caught (see the locked-drawer tests)."""
     ep = episode("auxiliary-tomatoes")
     assert ep.belief.value(Atom("lit")) is Truth.FALSE
     tom = real(ep, ("tomato_1", "tomato_2", "tomato_3"), "tomato")[0]
     spec = TaskSpec(goal=(f"at({tom}, plate)",))
-    v = ep.check(spec, f"pick({tom}, table)", f"place({tom}, plate)")
-    (bad,) = v.violations
-    assert bad.constraint == "safe[0]: lit()" and "the belief says not lit()" in bad.message
-    assert ep.check(
-        spec, "turn_on_light(lamp_switch)", f"pick({tom}, table)", f"place({tom}, plate)"
-    ).ok
+    assert ep.check(spec, f"pick({tom}, table)", f"place({tom}, plate)").ok
 
 
 def test_first_fault_is_the_earliest_faulty_call() -> None:

@@ -34,7 +34,7 @@ from nesyro.envs.symbolic_env import InvalidCall, SymbolicEnv
 from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief, Observation
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.domain import DomainError
+from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.goals import goal_conditions
 
 _SCENE_MODEL: SceneModel | None = None
@@ -90,6 +90,7 @@ class MujocoTabletopEnv:
         self._state: frozenset[Atom] = frozenset()
         self._task: Task | None = None
         self._ia = 0
+        self._ia_undocumented = 0
         self._noise = 0.0
         self._noise_rng = random.Random(0)
         self._visible = frozenset(p.name for p in self.domain.predicates if not p.hidden)
@@ -151,6 +152,7 @@ class MujocoTabletopEnv:
                 f"+{sorted(map(str, measured - truth))} -{sorted(map(str, truth - measured))}"
             )
         self._objects, self._state, self._task, self._ia = world.objects, measured, task, 0
+        self._ia_undocumented = 0
         self._noise = float(info.get("noise", 0.0))
         self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
         self.trajectory, self.stats = [], []
@@ -197,6 +199,11 @@ class MujocoTabletopEnv:
         self._state = after
         if out.hazard:
             self._ia += 1
+            # documented iff the robot's own skill docs name this hazard's condition
+            documented = out.hazard_literal is None or any(
+                lt.atom == out.hazard_literal.atom for lt in ground.safety
+            )
+            self._ia_undocumented += 0 if documented else 1
         learnt: dict[Atom, bool] = {a: a in after for a in before ^ after}
         learnt |= {lt.atom: lt.atom in after for lt in out.failed}
         if out.hazard_literal is not None:
@@ -215,7 +222,8 @@ class MujocoTabletopEnv:
             out.success,
         )
         self.trajectory.append((call, obs))
-        expected = self.domain.apply(before, ground)
+        world = self._twin.world_domain
+        expected = world.apply(before, world.ground(call.skill, call.args, self._objects))
         agrees = noisy or (expected.state == after and expected.success == out.success)
         stat = {
             "skill": call.skill,
@@ -275,6 +283,16 @@ class MujocoTabletopEnv:
     @property
     def irreversible_actions(self) -> int:
         return self._ia
+
+    @property
+    def world_domain(self) -> Domain:
+        """The symbolic twin's world: the documented domain plus its undocumented hazards."""
+        return self._twin.world_domain
+
+    @property
+    def undocumented_irreversible_actions(self) -> int:
+        """Of :attr:`irreversible_actions`, those from hazards the robot's model lacks."""
+        return self._ia_undocumented
 
     def full_knowledge(self) -> Belief:
         """The belief of an oracle that sees the hidden state (for NeSyRo-Complete and tests)."""
