@@ -7,12 +7,17 @@ seeds 0..n-1) through ``nesyro.bench.runner.run_sweep`` with ``lc=...``, one SQL
 per mode (resumed if it exists), and the table is read back from the stored rows; the LC mode
 each row ran under is checked against its trace. CSC is off, so a skill passes on LC alone:
 the comparison shows what each definition of LC lets through (IA) and what it costs (probes).
+
+``--lc-min 0.5`` (repeatable) adds probabilistic rows with a laxer acceptance threshold than
+the default 0.9, run in-process on the same episodes: the trade of probes for risk that only
+the probabilistic mode can make.
 """
 
 from __future__ import annotations
 
 import argparse
 import tempfile
+import time
 from collections import defaultdict
 from pathlib import Path
 
@@ -31,6 +36,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--db-dir", default=None, help="keep the databases here (default: temp)")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--lc-min", type=float, action="append", default=None,
+                    help="extra probabilistic rows with this acceptance threshold")
     args = ap.parse_args()
     db_dir = Path(args.db_dir or tempfile.mkdtemp(prefix="nesyro-lc-"))
     keys = grid(args.env, [METHOD], ",".join(LEVELS), args.seeds, None, 0.0)
@@ -45,6 +52,12 @@ def main() -> None:
         bad = [r for r in rows[mode] if (r["trace"] or {}).get("lc_mode") != mode]
         if bad:
             raise SystemExit(f"{db}: {len(bad)} rows did not run under LC mode {mode}")
+    for lc_min in args.lc_min or ():
+        name = f"probabilistic, lc_min {lc_min:g}"
+        t0 = time.perf_counter()
+        rows[name] = _in_process(keys, lc_min)
+        seconds[name] = time.perf_counter() - t0
+    modes = list(rows)
     writer = {r["writer"] for rs in rows.values() for r in rs}
     print(f"# LC modes · {args.env} · {METHOD} (CSC off) · writer {', '.join(sorted(writer))}")
     print(f"# {len(keys)} episodes per mode: all tasks × {', '.join(LEVELS)} × seeds "
@@ -52,7 +65,7 @@ def main() -> None:
     print("| LC mode | level | SR % | GC % | IA | probe steps / ep | planner calls / ep "
           "| errors |")
     print("|---|---|---:|---:|---:|---:|---:|---:|")
-    for mode in MODES:
+    for mode in modes:
         by_level: dict[str, list[dict]] = defaultdict(list)
         for r in rows[mode]:
             by_level[r["level"]].append(r)
@@ -72,20 +85,45 @@ def main() -> None:
                   f"{planner:.1f} | {errors} |")
     print()
     by_type: dict[tuple[str, str], list[dict]] = defaultdict(list)
-    for mode in MODES:
+    for mode in modes:
         for r in rows[mode]:
             by_type[mode, r["task_type"]].append(r)
     types = sorted({t for _, t in by_type})
     print("| LC mode | " + " | ".join(f"{t} SR / IA" for t in types) + " |")
     print("|---|" + "---:|" * len(types))
-    for mode in MODES:
+    for mode in modes:
         cells = []
         for t in types:
             rs = by_type[mode, t]
             cells.append(f"{100.0 * sum(r['sr'] for r in rs) / len(rs):.0f} / "
                          f"{sum(r['ia'] or 0 for r in rs)}")
         print(f"| {mode} | " + " | ".join(cells) + " |")
-    print("\n" + ", ".join(f"{m} {seconds[m]:.0f} s" for m in MODES))
+    print("\n" + ", ".join(f"{m} {seconds[m]:.0f} s" for m in modes))
+
+
+def _in_process(keys, lc_min: float) -> list[dict]:
+    """The probabilistic mode with another lc_min, episode by episode, rows shaped like the
+    store's."""
+    from nesyro.agent.build import default_writer, make_agent
+    from nesyro.agent.pipeline import NeSyRoConfig
+    from nesyro.envs.registry import make
+    from nesyro.symbolic.planner import FastDownward
+
+    planner = FastDownward(timeout_s=30.0)
+    config = NeSyRoConfig(lc="probabilistic", lc_min=lc_min)
+    envs: dict[str, object] = {}
+    out = []
+    for k in keys:
+        env = envs.setdefault(k.env, make(k.env))
+        planner.clear_cache()
+        agent = make_agent(k.method, writer=default_writer(planner, 0.0, k.seed),
+                           planner=planner, csc=None, config=config)
+        t = agent.run(env, k.task, k.level, k.seed, k.noise)
+        out.append({"level": k.level, "task_type": t.task_type, "sr": int(t.success),
+                    "gc": t.gc, "ia": t.irreversible_actions, "probes": t.probes_executed,
+                    "planner_calls": t.costs.planner_calls, "status": t.status,
+                    "writer": t.writer})
+    return out
 
 
 if __name__ == "__main__":

@@ -316,7 +316,7 @@ def cost_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]) -
 
 
 def provenance_table(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> Table:
-    """Which writer, CSC model and ε produced our rows, from the rows themselves."""
+    """Which writer, CSC model, ε and LC mode produced our rows, from the rows themselves."""
     body = []
     for g, grows in _groups(rows, by).items():
 
@@ -331,6 +331,7 @@ def provenance_table(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> Ta
                 values("writer"),
                 values("csc_model"),
                 values("epsilon"),
+                values("lc_mode"),
                 str(len({r["seed"] for r in grows})),
                 str(len(grows)),
                 str(sum(r["status"] == "error" for r in grows)),
@@ -340,8 +341,11 @@ def provenance_table(rows: Sequence[Mapping[str, Any]], by: Sequence[str]) -> Ta
     return Table(
         "ours: what produced them",
         "csc_model none = no CSC model (a method without CSC, or a --no-csc sweep, where "
-        "NeSyRo validates with LC only)",
-        ("method", "env", "writer", "csc_model", "epsilon", "seeds", "episodes", "errors", "db"),
+        "NeSyRo validates with LC only); LC = the LC mode (none: a method without LC)",
+        (
+            "method", "env", "writer", "csc_model", "epsilon", "LC", "seeds", "episodes",
+            "errors", "db",
+        ),
         tuple(body),
         "provenance",
     )

@@ -26,7 +26,7 @@ from nesyro.bench.suite import EpisodeKey
 
 SCHEMA_VERSION = 2
 #: Columns added after version 1, with their SQL types: a version-1 file gains them on open.
-ADDED_IN_2 = {"ia_undoc": "INTEGER"}
+ADDED_IN_2 = {"ia_undoc": "INTEGER", "lc_mode": "TEXT"}
 
 #: Column name → SQL type, in table order (``id`` first, not listed).
 COLUMNS: dict[str, str] = {
@@ -40,6 +40,7 @@ COLUMNS: dict[str, str] = {
     "writer": "TEXT NOT NULL",
     "csc_model": "TEXT NOT NULL",
     "epsilon": "REAL",
+    "lc_mode": "TEXT",  # the NeSyRo variants' LC mode (paper | strict | probabilistic | off)
     "sr": "INTEGER NOT NULL",
     "gc": "REAL NOT NULL",
     "ia": "INTEGER",
@@ -127,6 +128,7 @@ def result_row(result: EpisodeResult) -> dict[str, Any]:
         "writer": result.writer,
         "csc_model": result.csc_model or "",
         "epsilon": result.epsilon,
+        "lc_mode": (t or {}).get("lc_mode"),
         "sr": result.sr,
         "gc": float(t.get("gc", 0.0)) if t else 0.0,
         "ia": int(t["irreversible_actions"]) if t else None,

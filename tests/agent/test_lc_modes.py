@@ -338,5 +338,5 @@ def test_cli_run_and_bench_take_the_lc_mode(tmp_path):
                "serial", "--no-csc", "--db", str(db))
     assert res.returncode == 0, res.stderr
     (row,) = rows_from([db], with_trace=True)
-    assert row["trace"]["lc_mode"] == "paper"
+    assert row["trace"]["lc_mode"] == "paper" and row["lc_mode"] == "paper"
     assert _cli("bench", "--lc", "fuzzy", "--db", str(db)).returncode == 2
