@@ -177,3 +177,34 @@ def test_rows_from_several_databases_and_comparable(tmp_path: Path) -> None:
         k: v for k, v in cb.items() if k not in ("writer", "trace")
     }
     assert set(TASK_TYPES) >= {r["task_type"] for r in rows}
+
+
+def test_a_version_1_file_is_read_and_upgraded_without_losing_rows(tmp_path) -> None:
+    import sqlite3
+
+    from nesyro.bench.store import ADDED_IN_2, COLUMNS, Store
+
+    path = tmp_path / "v1.sqlite"
+    old = {c: t for c, t in COLUMNS.items() if c not in ADDED_IN_2}
+    db = sqlite3.connect(path)
+    db.execute("CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL)")
+    db.execute("INSERT INTO meta VALUES ('schema_version', '1')")
+    cols = ", ".join(f"{c} {t}" for c, t in old.items())
+    db.execute(f"CREATE TABLE episodes (id INTEGER PRIMARY KEY, {cols})")
+    values = {c: 0 for c in old} | {
+        "method": "cap", "env": "tabletop", "task": "t", "task_type": "x", "level": "high",
+        "writer": "w", "csc_model": "", "status": "ok", "error": "", "trace": None, "ia": 2,
+    }
+    db.execute(
+        f"INSERT INTO episodes ({', '.join(values)}) VALUES ({', '.join('?' * len(values))})",
+        tuple(values.values()),
+    )
+    db.commit()
+    db.close()
+    with Store(path, readonly=True) as ro:  # read as it is: the new columns read as None
+        (row,) = ro.rows()
+        assert row["ia"] == 2 and row["ia_undoc"] is None and row["lc_mode"] is None
+    with Store(path) as rw:  # opened for writing: upgraded in place
+        assert rw.schema_version == 2
+        (row,) = rw.rows()
+        assert row["ia"] == 2 and row["ia_undoc"] is None
