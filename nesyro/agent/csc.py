@@ -120,6 +120,21 @@ class CommonSenseConfidence:
             ", ".join(sorted(o.name for o in objects)),
         )
 
+    def judge(
+        self,
+        domain: Domain,
+        objects: Sequence[Obj],
+        belief: Belief,
+        goal: str,
+        calls: Sequence[SkillCall],
+        n: int,
+    ) -> CSCResult:
+        """CSC of ``calls[n]`` in its policy: the one entry point validation uses, so how the
+        score is computed (absolute likelihood, contrastive against alternatives, …) is this
+        class's choice alone."""
+        prefix = self.policy_prefix(domain, objects, belief, goal, calls)
+        return self.score(prefix, calls[n])
+
     def score(self, prefix: str, call: SkillCall) -> CSCResult:
         t0 = time.perf_counter()
         scores = self.scorer.score(prefix, call.to_code())

@@ -437,7 +437,9 @@ class NeSyRo:
         # NeSyConf = CSC × LC is 0 whenever LC is 0: score CSC only where it can decide.
         if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
-                csc_value = self.csc.score(self._csc_prefix(run, goal, calls), call).value
+                csc_value = self.csc.judge(
+                    domain, run.objects, self._belief(run), goal, calls, n
+                ).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
         passed = (1.0 if csc_value is None else csc_value) * lc_gate >= eps or (
@@ -504,10 +506,6 @@ class NeSyRo:
         )
         with run.trace.costs.timed("feedback"):
             return self.feedback.feedback(ctx)
-
-    def _csc_prefix(self, run: _Run, goal: str, calls: Sequence[SkillCall]) -> str:
-        assert self.csc is not None
-        return self.csc.policy_prefix(run.env.domain, run.objects, self._belief(run), goal, calls)
 
     def _emit_observed(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
         self._emit(
