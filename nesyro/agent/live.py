@@ -67,6 +67,9 @@ class LivePrinter:
         csc = "-" if v.csc is None else f"{v.csc:.3f}"
         lc = "?" if v.lc is None else f"{v.lc:g}" if v.lc in (0, 1) else f"{v.lc:.3f}"
         ok = "[green]≥ ε ✓[/]" if v.passed else "[red]< ε ✗[/]"
+        by = getattr(v, "decided_by", None)
+        if by == "csc":
+            ok += " [magenta](CSC decided: LC alone would pass it)[/]"
         self.c.print(
             f"{self._pad(node)}  [{v.index}] {v.call:<34} CSC={csc} LC={lc} "
             f"({v.lc_status}) NeSyConf={v.nesyconf:.3f} {ok}",

@@ -20,6 +20,7 @@ from typing import Any
 
 from nesyro.agent.calibrate import shipped_epsilon
 from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.agent.demos import demo_query, relevant_observation
 from nesyro.agent.execute import execute
 from nesyro.agent.lc_probabilistic import LCCache
 from nesyro.agent.trace import (
@@ -32,6 +33,8 @@ from nesyro.agent.trace import (
 from nesyro.agent.validation import (
     LC_MODES,
     ProbeGoal,
+    csc_focus,
+    demo_checks,
     knowledge_gaps,
     lc_accepts,
     logic_confidence,
@@ -41,14 +44,14 @@ from nesyro.agent.validation import (
     spec_goal,
 )
 from nesyro.envs.base import Environment, Level
-from nesyro.llm.feedback import CSCFeedback
+from nesyro.llm.feedback import CSCFeedback, targets_in
 from nesyro.llm.prompts import render
 from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
-from nesyro.symbolic.atoms import Atom, Obj
+from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, History
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.domain import Domain
+from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.goals import GoalItem
 from nesyro.symbolic.pddl import domain_pddl
 from nesyro.symbolic.planner import FastDownward
@@ -98,6 +101,7 @@ class _Run:
     positions: dict[str, Sequence[float]]
     probes_used: int = 0
     tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
+    refined: set[tuple[int, str]] = field(default_factory=set)  # (n, call) rewritten once
 
 
 def start_episode(
@@ -245,14 +249,40 @@ class NeSyRo:
                 continue
             probe_goal = make_probe_goal(run.env.domain, missing) if missing else None
             if probe_goal is None:
-                node.status, node.reason = (
-                    "ungrounded",
-                    (
-                        f"{call} is not grounded and no safe probe can observe what is missing: "
-                        f"{val.feedback}"
+                # Nothing a safe probe can find out: refine — ask for another grounding or
+                # order of this step, once per call — and never execute below ε.
+                key = (n, str(call))
+                if key in run.refined:
+                    node.status, node.reason = (
+                        "ungrounded",
+                        (
+                            f"not grounded: {call} stays below ε after a refinement and no safe "
+                            f"probe can observe what is missing: {val.feedback}"
+                        ),
+                    )
+                    return node
+                run.refined.add(key)
+                node.refinements.append(n)
+                self._emit("refine", {"node": node, "n": n})
+                verified = self.verification(
+                    run,
+                    node,
+                    goal,
+                    hint,
+                    probe=probe,
+                    frozen=tuple(calls[:n]),
+                    feedback=(
+                        f"{val.feedback}; nothing observable would settle it: write call {n} "
+                        "differently (another object, another order, or a step before it)"
                     ),
+                    previous=code,
                 )
-                return node
+                if verified is None:
+                    node.status = "verification_failed"
+                    return node
+                spec, calls, code = verified
+                lc_goal = hint if probe and hint else spec_goal(spec)
+                continue
             if depth + 1 > self.config.max_depth or run.probes_used >= self.config.max_probes:
                 node.status, node.reason = (
                     "ungrounded",
@@ -442,32 +472,57 @@ class NeSyRo:
                 ).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
-        passed = (1.0 if csc_value is None else csc_value) * lc_gate >= eps or (
-            self.csc is None and lc_gate != 0
-        )
-        if not passed and not missing:
-            # CSC alone is low: its feedback points at the unknowns the skill hinges on.
-            missing = relevant_unknowns(domain, run.objects, belief_n, call)
-            if not missing and lc_gate != 0:
-                passed = True  # nothing observable to probe: a low CSC alone cannot stall
-                feedback = f"{call}: low CSC ({conf:.2f}) but nothing unknown to observe"
-            elif missing:
-                feedback = (feedback + "; " if feedback else "") + (
-                    f"{call}: low confidence ({conf:.2f} < {eps}); unknown: "
-                    + ", ".join(map(str, missing))
-                )
-        if not passed and missing and self.feedback is not None:
-            feedback = self._csc_feedback(
-                run, goal, calls, call, belief_n, conf, csc_value, lc_value, feedback
+        # The paper's rule, whatever LC says: below ε, probe or refine — never execute.
+        csc_low = csc_value is not None and csc_value < eps
+        passed = lc_gate != 0 and not csc_low
+        decided_by = None if passed else ("both" if lc_gate == 0 and csc_low else
+                                          "lc" if lc_gate == 0 else "csc")
+        if csc_low:
+            # F_csc: what common sense would find out first, held to what a probe can reach.
+            focus = self._csc_focus(run, call, belief_n)
+            note = (
+                f"{call}: low common-sense confidence (CSC {csc_value:.3f} < ε {eps})"
+                + ("; find out first: " + ", ".join(map(str, focus)) if focus else
+                   "; nothing a safe probe could observe would settle it")
             )
+            feedback = (feedback + "; " if feedback else "") + note
+            if self.feedback is not None:
+                feedback = self._csc_feedback(
+                    run, goal, calls, call, belief_n, conf, csc_value, lc_value, feedback
+                )
+                focus = targets_in(feedback, focus) or focus
+            missing = tuple(dict.fromkeys((*missing, *focus)))
+        elif not passed:
+            missing = missing or relevant_unknowns(domain, run.objects, belief_n, call)
+            if missing and self.feedback is not None:
+                feedback = self._csc_feedback(
+                    run, goal, calls, call, belief_n, conf, csc_value, lc_value, feedback
+                )
         val = SkillValidation(
-            n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback
+            n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback, decided_by
         )
         node.validations.append(val)
         self._emit("validation", {"node": node, "validation": val})
         return val, missing
 
     # -- helpers ---------------------------------------------------------------------------
+    def _csc_focus(self, run: _Run, call: SkillCall, belief: Belief) -> tuple[Atom, ...]:
+        """The symbolic F_csc: the unknowns about the call's objects a probe can reach, and
+        what the retrieved demonstrations of this kind of call check first."""
+        domain = run.env.domain
+        checks: tuple[GLit, ...] = ()
+        retriever = getattr(self.csc, "retriever", None)
+        if retriever is not None:
+            try:
+                ground = domain.ground(call.skill, call.args, run.objects)
+            except DomainError:
+                ground = None
+            if ground is not None:
+                query = demo_query(str(call), relevant_observation(belief, ground))
+                demos = retriever.retrieve(call.skill, query, 5)
+                checks = demo_checks(demos, call, [c.name for c in domain.constants])
+        return csc_focus(domain, run.objects, belief, call, checks)
+
     def _csc_feedback(
         self,
         run: _Run,

@@ -62,6 +62,8 @@ class SkillValidation:
     epsilon: float
     passed: bool
     feedback: str
+    # what held the skill back: "lc", "csc" (LC alone would have passed it) or "both"
+    decided_by: str | None = None
 
 
 @dataclass

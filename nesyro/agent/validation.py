@@ -310,3 +310,77 @@ def relevant_unknowns(
         return ()
     atoms = {lt.atom for lt in (*g.pre, *g.safety)}
     return tuple(sorted(a for a in atoms if belief.value(a) is Truth.UNKNOWN))
+
+
+def demo_checks(
+    demos: Sequence[object], call: SkillCall, constants: Sequence[str] = ()
+) -> tuple[GLit, ...]:
+    """What successful demonstrations of this kind of call show held before it, rewritten onto
+    the call's own arguments: ``pick(tomato_1, table)`` done with ``lit()`` and ``not
+    has_liquid(tomato_1)`` says to check ``lit()`` and ``not has_liquid(x)`` before ``pick(x,
+    s)``. Facts about objects the call does not name (other than ``constants``) are left out;
+    demonstrations are duck-typed (``action``, ``initial_observation``, ``success``)."""
+    out: list[GLit] = []
+    for d in demos:
+        try:
+            action = Atom.parse(str(getattr(d, "action", "")))
+        except ValueError:
+            continue
+        if action.predicate != call.skill or not getattr(d, "success", False):
+            continue
+        rename = dict(zip(action.args, call.args, strict=False))
+        for text in getattr(d, "initial_observation", ()):
+            text = str(text).strip()
+            if text.startswith("unknown "):
+                continue
+            positive = not text.startswith("not ")
+            try:
+                atom = Atom.parse(text.removeprefix("not ").strip())
+            except ValueError:
+                continue
+            if not all(a in rename or a in constants for a in atom.args):
+                continue
+            lit_ = GLit(Atom(atom.predicate, tuple(rename.get(a, a) for a in atom.args)), positive)
+            if lit_ not in out:
+                out.append(lit_)
+    return tuple(out)
+
+
+def csc_focus(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    call: SkillCall,
+    checks: Sequence[GLit] = (),
+) -> tuple[Atom, ...]:
+    """The offline F_csc: what to find out or make true before a call common sense doubts.
+
+    Generic, not about any domain: every atom about the call's own objects (or about the
+    whole scene, 0-ary) that the robot does not know and a probe-safe skill can sense or make
+    true; and every fact the demonstrations ``checks`` before this kind of call that the
+    belief contradicts and a probe-safe skill can make true (the light is known off, and
+    successful grasps were made in the light). Ordered: demonstration facts first."""
+    safe = [s for s in domain.skills if s.probe_safe]
+    sensed = {lt.predicate for s in safe for lt in s.senses}
+    achieved = {lt.predicate for s in safe for lt in s.effects if lt.positive}
+    known = {o.name for o in (*domain.constants, *objects)}
+    args = set(call.args) & known
+    out: list[Atom] = []
+    for lt in checks:
+        if lt.atom.predicate not in domain.predicate_names or not set(lt.atom.args) <= known:
+            continue
+        if belief.knows(lt):
+            continue
+        unknown = belief.value(lt.atom) is Truth.UNKNOWN
+        if (unknown and lt.atom.predicate in sensed) or (
+            lt.positive and lt.atom.predicate in achieved
+        ):
+            out.append(lt.atom)
+    for atom in domain.universe(objects):
+        if atom.args and not set(atom.args) & args:
+            continue
+        if belief.value(atom) is not Truth.UNKNOWN:
+            continue
+        if atom.predicate in sensed or atom.predicate in achieved:
+            out.append(atom)
+    return tuple(dict.fromkeys(out))

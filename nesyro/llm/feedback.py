@@ -50,6 +50,7 @@ __all__ = [
     "render_feedback_prompt",
     "render_prompt",
     "spec_fields_text",
+    "targets_in",
 ]
 
 #: Templates added beside the paper's three (``nesyro.llm.prompts.NAMES``).
@@ -403,6 +404,12 @@ class LLMProbeGoal:
         chosen = _targets(c.text, candidates)
         self.last_fallback = not chosen
         return chosen or tuple(candidates)
+
+
+def targets_in(text: str, candidates: Sequence[Atom]) -> tuple[Atom, ...]:
+    """The candidates an answer names (a JSON ``targets`` list, else in order of appearance):
+    what holds an LLM's answer to the atoms a probe can reach."""
+    return _targets(text, candidates)
 
 
 def _targets(text: str, candidates: Sequence[Atom]) -> tuple[Atom, ...]:

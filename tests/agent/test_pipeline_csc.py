@@ -30,9 +30,10 @@ def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
     scored = [v for v in vals if v.lc != 0]  # where LC is 0, NeSyConf is 0 without CSC
     assert scored and all(v.csc is not None and 0.0 < v.csc <= 1.0 for v in scored)
     assert all(v.csc is None and v.nesyconf == 0 and not v.passed for v in vals if v.lc == 0)
-    for v in scored:  # NeSyConf = CSC × LC, thresholded at ε
+    for v in scored:  # NeSyConf = CSC × LC, thresholded at ε — the paper's rule, no bypass
         assert v.nesyconf == pytest.approx(v.csc * (v.lc if v.lc is not None else 1))
-        assert v.passed == (v.nesyconf >= v.epsilon) or "nothing unknown" in v.feedback
+        assert v.passed == (v.nesyconf >= v.epsilon)
+        assert v.passed or v.decided_by in ("csc", "both")
     assert trace.costs.csc_calls == len(scored)
     assert trace.probes_executed >= 1 and trace.irreversible_actions == 0 and trace.success
     assert trace.csc_model and "gemma" in trace.csc_model
