@@ -210,7 +210,13 @@ def run_cmd(
     seed: Annotated[int, typer.Option(help="episode seed")] = 0,
     method: Annotated[str, typer.Option(help="nesyro, cap, lemur, nesyro-no-lc, ...")] = "nesyro",
     epsilon: Annotated[float | None, typer.Option(help="NeSyConf threshold ε")] = None,
-    faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
+    faults: Annotated[
+        str,
+        typer.Option(
+            help="writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the "
+            "paper) or a rate in [0, 1] (the original five fault kinds on first writes)"
+        ),
+    ] = "llm",
     noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
     lc: Annotated[
         str, typer.Option("--lc", help="LC mode: paper, strict or probabilistic")

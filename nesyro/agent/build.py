@@ -8,6 +8,7 @@ from nesyro.agent.baselines import AutoGen, CodeAsPolicies, CodeSift, LLMPlanner
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.pipeline import Event, NeSyRo, NeSyRoConfig
 from nesyro.llm.feedback import CSCFeedback
+from nesyro.llm.profiles import FaultProfile
 from nesyro.llm.writer import CodeWriter
 from nesyro.symbolic.planner import FastDownward
 
@@ -24,8 +25,11 @@ METHODS = {
 }
 
 
-def default_writer(planner: FastDownward, fault_rate: float = 0.0, seed: int = 0) -> CodeWriter:
-    """The offline writer (with seeded faults if asked): the one factory in llm.backends."""
+def default_writer(
+    planner: FastDownward, fault_rate: float | str | FaultProfile = 0.0, seed: int = 0
+) -> CodeWriter:
+    """The offline writer with seeded mistakes if asked — a rate, or a profile (``none``,
+    ``mild``, ``llm``) or its name: the one factory in llm.backends."""
     from nesyro.llm.backends import make_writer
 
     return make_writer("offline", planner=planner, fault_rate=fault_rate, seed=seed)

@@ -50,7 +50,13 @@ def bench_cmd(
             "(sweep several into one database and report --by csc_model)",
         ),
     ] = "embedded",
-    faults: Annotated[float, typer.Option(help="rate of injected writer faults (0-1)")] = 0.0,
+    faults: Annotated[
+        str,
+        typer.Option(
+            help="writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the "
+            "paper) or a rate in [0, 1] (the original five fault kinds on first writes)"
+        ),
+    ] = "llm",
     tasks: Annotated[
         str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
     ] = None,
@@ -76,8 +82,12 @@ def bench_cmd(
         _fail(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
     if workers is not None and workers < 1:
         _fail(f"--workers must be at least 1, got {workers}")
-    if not 0.0 <= faults <= 1.0:
-        _fail(f"--faults must be in [0, 1], got {faults}")
+    try:
+        from nesyro.llm.profiles import parse_faults
+
+        parse_faults(faults)
+    except ValueError as e:
+        _fail(str(e))
     if not 0.0 <= noise < 1.0:
         _fail(f"--noise must be in [0, 1), got {noise}")
     try:

@@ -61,7 +61,7 @@ class SweepConfig:
     """
 
     no_csc: bool = False
-    fault_rate: float = 0.0
+    fault_rate: float | str = 0.0  # a rate, or a mistake profile's name (none, mild, llm)
     epsilon: float | None = None
     planner_timeout: float = 30.0
     csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
@@ -251,7 +251,7 @@ def run_sweep(
     workers: int | None = None,
     address: str | None = None,
     no_csc: bool = False,
-    fault_rate: float = 0.0,
+    fault_rate: float | str = 0.0,
     epsilon: float | None = None,
     progress: bool = True,
     retry_errors: bool = False,
@@ -275,15 +275,16 @@ def run_sweep(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
-    if not 0.0 <= fault_rate <= 1.0:
-        raise ValueError(f"fault rate must be in [0, 1], got {fault_rate}")
+    from nesyro.llm.profiles import parse_faults
+
+    parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
     from nesyro.agent.validation import LC_MODES
 
     if lc not in LC_MODES:
         raise ValueError(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
     config = SweepConfig(
         no_csc=no_csc,
-        fault_rate=float(fault_rate),
+        fault_rate=fault_rate if isinstance(fault_rate, str) else float(fault_rate),
         epsilon=epsilon,
         csc=csc,
         lc=lc,

@@ -18,7 +18,7 @@ of them together.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from nesyro.llm.budget import Budget, BudgetedLLM, BudgetedWriter
 from nesyro.llm.cassette import Cassette
@@ -26,6 +26,9 @@ from nesyro.llm.feedback import CSCFeedback, LLMFeedback, LLMProbeGoal, Symbolic
 from nesyro.llm.openai_backend import LLM, OpenAIChat, OpenAIEndpoint, OpenAIWriter, UsageLog
 from nesyro.llm.scoring import Scorer
 from nesyro.llm.writer import CodeWriter
+
+if TYPE_CHECKING:
+    from nesyro.llm.profiles import FaultProfile
 
 __all__ = [
     "Backends",
@@ -140,20 +143,26 @@ def make_writer(
     temperature: float | None = 0.0,
     max_spec_retries: int = 2,
     cot: bool = False,
-    fault_rate: float = 0.0,
+    fault_rate: float | str | FaultProfile = 0.0,
     seed: int = 0,
 ) -> CodeWriter:
-    """The code writer for ``spec`` (see the module)."""
+    """The code writer for ``spec`` (see the module). ``fault_rate``: the offline writer's
+    mistakes — a rate in [0, 1] (the original five kinds on first writes), or a profile or
+    its name (``none``, ``mild``, ``llm``; see :mod:`nesyro.llm.profiles`)."""
     kind, name = parse_spec(spec, model)
     if kind == "offline":
+        from nesyro.llm.faults import FaultInjector
         from nesyro.llm.offline_writer import OfflineWriter
+        from nesyro.llm.profiles import parse_faults
         from nesyro.symbolic.planner import FastDownward
 
         writer: CodeWriter = OfflineWriter(planner if planner is not None else FastDownward())
-        if fault_rate > 0:
-            from nesyro.llm.faults import FaultInjector
-
-            writer = FaultInjector(writer, rate=fault_rate, seed=seed)
+        faults = parse_faults(fault_rate)
+        if isinstance(faults, float):
+            if faults > 0:
+                writer = FaultInjector(writer, rate=faults, seed=seed)
+        elif not faults.is_clean:
+            writer = FaultInjector(writer, seed=seed, profile=faults)
         return BudgetedWriter(writer, budget) if budget is not None else writer
     if kind not in ("openai", "openai-compatible"):
         raise ValueError(f"unknown writer {spec!r}; writers are: {', '.join(WRITERS)}")
@@ -291,7 +300,7 @@ def from_settings(
     *,
     planner: Any = None,
     need_csc: bool = True,
-    fault_rate: float = 0.0,
+    fault_rate: float | str | FaultProfile = 0.0,
     seed: int = 0,
 ) -> Backends:
     """Build writer, scorer, feedback and probe-goal chooser from

@@ -1,30 +1,46 @@
 """A seeded wrapper that makes a writer err like an LLM, so verification has something to catch.
 
-The offline writer never makes the mistakes LLMs make — naming an object that does not exist,
-grabbing the look-alike, forgetting to open the drawer, doing two steps in the wrong order,
-leaving a parenthesis open. :class:`FaultInjector` adds one such mistake to a fraction of
-*first* attempts (``attempt == 0``); repair attempts pass the inner writer's answer through
-unchanged, so verification plus repair converges exactly as it should with a writer that
-learns from feedback. Frozen calls are never touched. The choice of fault depends only on the
-seed and the request (not on how many requests came before), so runs are reproducible in any
-order and in parallel.
+The offline writer never makes the mistakes LLMs make. :class:`FaultInjector` adds them, in two
+modes:
+
+* **a rate** (``FaultInjector(w, rate=0.3)``, ``--faults 0.3``): one of the five original
+  kinds — an object that does not exist, the look-alike, a forgotten step, two steps in the
+  wrong order, an open parenthesis — in that fraction of *first* attempts; repair attempts pass
+  the inner writer's answer through unchanged.
+* **a profile** (``FaultInjector(w, profile=LLM)``, ``--faults mild|llm``, see
+  :mod:`nesyro.llm.profiles`): every mistake kind of :mod:`nesyro.llm.mistakes` at its rate,
+  per call or per write, in *every* round; and a repair edits the failed answer — the mistakes
+  it inherits are fixed with probability ``fix_named`` when the feedback names them and
+  ``fix_unnamed`` otherwise, the rest are made again, and new ones may be added.
+
+Frozen calls are never touched. The choice of mistakes depends only on the seed and the
+request's content (not on how many requests came before), so runs are reproducible in any
+order and in parallel. A repair recognises its inherited mistakes by the failed code it is
+given (``previous_code``): the injector remembers which mistakes each answer it gave contains.
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
+import json
 import random
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
+from nesyro.llm import mistakes as mk
 from nesyro.llm.offline_writer import believed_state, causal_links
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriteResult
+from nesyro.llm.profiles import FaultProfile
+from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.goals import IDENTITY
 
-__all__ = ["ALL_FAULTS", "FaultInjector", "FaultRecord"]
+__all__ = ["ALL_FAULTS", "FaultInjector", "FaultRecord", "Mistake"]
+
+Mistake = mk.Mistake
 
 ALL_FAULTS: tuple[str, ...] = (
     "unknown_object",
@@ -38,11 +54,14 @@ ALL_FAULTS: tuple[str, ...] = (
 @dataclass(frozen=True)
 class FaultRecord:
     """One injected fault: its kind, the 0-based index of the call it hit (counting frozen
-    calls), and a one-line description."""
+    calls; -1 for a mistake of the whole answer), a one-line description, the attempt it was
+    made in and whether it was kept from the previous round's answer."""
 
     kind: str
     call_index: int
     detail: str
+    attempt: int = 0
+    kept: bool = False
 
 
 @dataclass(frozen=True)
@@ -58,10 +77,12 @@ class _Code:
 
 
 class FaultInjector:
-    """Wrap ``writer``; inject one fault of ``kinds`` into a ``rate`` fraction of first tries.
+    """Wrap ``writer``; inject one fault of ``kinds`` into a ``rate`` fraction of first tries,
+    or, given a ``profile``, make its mistakes in every round (see the module).
 
-    ``last_fault`` is the kind injected by the latest ``write`` (None if it injected nothing);
-    ``faults`` lists every injected kind in order and ``records`` the details.
+    ``last_fault`` is the (first) kind injected by the latest ``write`` (None if it injected
+    nothing) and ``last_records`` all of that write's; ``faults`` lists every injected kind in
+    order and ``records`` the details.
     """
 
     def __init__(
@@ -70,7 +91,18 @@ class FaultInjector:
         rate: float = 1.0,
         seed: int = 0,
         kinds: tuple[str, ...] = ALL_FAULTS,
+        profile: FaultProfile | None = None,
     ) -> None:
+        self.profile = profile
+        self._memo: dict[str, tuple[mk.Mistake, ...]] = {}
+        self.last_records: tuple[FaultRecord, ...] = ()
+        if profile is not None:
+            self.writer, self.seed, self.rate, self.kinds = writer, seed, 0.0, tuple(kinds)
+            self.name = f"{writer.name}+{profile.name}"
+            self.last_fault = None
+            self.faults = []
+            self.records = []
+            return
         if not 0.0 <= rate <= 1.0:
             raise ValueError(f"fault rate must be in [0, 1], got {rate}")
         unknown = [k for k in kinds if k not in ALL_FAULTS]
@@ -90,8 +122,11 @@ class FaultInjector:
 
     # -- CodeWriter ------------------------------------------------------------------------
     def write(self, request: WriteRequest) -> WriteResult:
+        if self.profile is not None:
+            return self._write_profile(request, self.profile)
         result = self.writer.write(request)
         self.last_fault = None
+        self.last_records = ()
         if request.attempt != 0:
             return result
         rng = random.Random(self._key(request))
@@ -111,6 +146,7 @@ class FaultInjector:
             self.last_fault = kind
             self.faults.append(kind)
             self.records.append(record)
+            self.last_records = (record,)
             raw = (
                 result.raw.replace(result.code, new_code)
                 if result.code in result.raw
@@ -118,6 +154,158 @@ class FaultInjector:
             )
             return replace(result, code=new_code, raw=raw, writer=self.name)
         return result
+
+    # -- profiles --------------------------------------------------------------------------
+    def _write_profile(self, request: WriteRequest, profile: FaultProfile) -> WriteResult:
+        self.last_fault, self.last_records = None, ()
+        if profile.first_only and request.attempt != 0:
+            return self.writer.write(request)
+        rng = random.Random(self._profile_key(request))
+        inherited = self._memo.get(request.previous_code, ()) if request.attempt else ()
+        kept = tuple(
+            m
+            for m in inherited
+            if rng.random()
+            >= (profile.fix_named if m.named_by(request.feedback) else profile.fix_unnamed)
+        )
+        scale = 1.0 if request.attempt == 0 else profile.repair_new
+        budget = max(0, profile.max_per_write - len(kept))
+
+        def roll(kind: str) -> bool:
+            return rng.random() < profile.rate(kind) * scale
+
+        # reading: one misread at most; a kept one stands for a new one
+        fresh: list[mk.Mistake] = []
+        reading = [m for m in kept if m.kind in mk.READING_KINDS]
+        for kind in mk.READING_KINDS:
+            if kind == "overlooked_fact":  # each hidden property on its own
+                named = mk.named_predicates(request)
+                for pred in mk.hidden_known(request):
+                    rate = profile.overlooked_named if pred in named else profile.overlooked_fact
+                    hit = rng.random() < rate * scale
+                    if hit and len(fresh) < budget and not any(
+                        m.kind == kind and m.params == (pred,) for m in reading
+                    ):
+                        fresh.append(mk.overlooked(pred))
+                continue
+            hit = roll(kind)
+            if not hit or len(fresh) >= budget or any(m.kind == kind for m in reading):
+                continue
+            if kind.startswith("misread") and any(
+                m.kind.startswith("misread") for m in (*reading, *fresh)
+            ):
+                continue
+            m = mk.new_reading_mistake(kind, request, rng)
+            if m is not None:
+                fresh.append(m)
+        reading += fresh
+        result, reading = self._inner_write(request, reading)
+        made: list[mk.Mistake] = list(reading)
+
+        # code: the clean answer's body, the hint heeded, kept edits made again, new ones
+        draft = _draft(result.code, request)
+        if draft is None:
+            return self._finish(request, result, result.code, None, made, kept)
+        if profile.heed_hint and not any(m.kind == "hint_ignored" for m in reading):
+            draft = _heed_hint(draft, request)
+        for m in (m for m in kept if m.kind in mk.CODE_KINDS):
+            out = mk.apply_code(draft, m)
+            if out is not None:
+                draft = out
+                made.append(m)
+        per_call = {k: r * scale for k, r in profile.per_call.items() if r > 0}
+        total = sum(per_call.values())
+        if total > 0:
+            for text in [ln.text for ln in draft.body if ln.call is not None]:
+                hit = rng.random() < min(1.0, total)
+                if not hit or _fresh(made, kept) >= budget:
+                    continue
+                i = draft.find(text)
+                if i is None:
+                    continue
+                kind = rng.choices(list(per_call), weights=list(per_call.values()))[0]
+                m = mk.new_code_mistake(kind, draft, i, request, rng)
+                out = mk.apply_code(draft, m) if m is not None else None
+                if m is not None and out is not None:
+                    draft = out
+                    made.append(m)
+
+        # spec: kept slips made again, then new ones (code left as it is)
+        spec: dict[str, Any] | None
+        try:
+            spec = json.loads(result.spec_json)
+        except ValueError:
+            spec = None
+        if isinstance(spec, dict):
+            for m in (m for m in kept if m.kind in mk.SPEC_KINDS):
+                out_spec = mk.apply_spec(spec, m)
+                if out_spec is not None:
+                    spec = out_spec
+                    made.append(m)
+            for kind in mk.SPEC_KINDS:
+                if not roll(kind) or _fresh(made, kept) >= budget:
+                    continue
+                m = mk.new_spec_mistake(kind, spec, request, rng)
+                out_spec = mk.apply_spec(spec, m) if m is not None else None
+                if m is not None and out_spec is not None:
+                    spec = out_spec
+                    made.append(m)
+        spec_json = json.dumps(spec, indent=2) if isinstance(spec, dict) else result.spec_json
+        return self._finish(request, result, draft.render(), spec_json, made, kept)
+
+    def _inner_write(
+        self, request: WriteRequest, reading: list[mk.Mistake]
+    ) -> tuple[WriteResult, list[mk.Mistake]]:
+        """The inner writer's answer to the request as misread; if the misreading leaves it
+        without a plan, it reads the request right."""
+        belief, goal = request.belief, request.goal_hint
+        writer = self.writer
+        for m in reading:
+            if m.kind == "overlooked_fact":
+                belief = mk.forget(belief, m.params[0])
+            elif m.kind.startswith("misread"):
+                goal = m.params[0]
+            elif m.kind == "hint_ignored" and getattr(writer, "trust_dark_hint", False):
+                writer = copy.copy(writer)
+                writer.trust_dark_hint = False  # type: ignore[attr-defined]
+        if belief is request.belief and goal is request.goal_hint:
+            return writer.write(request), reading
+        try:
+            return writer.write(replace(request, belief=belief, goal_hint=goal)), reading
+        except WriterError:
+            keep = [m for m in reading if m.kind == "hint_ignored"]
+            return writer.write(request), keep
+
+    def _finish(
+        self,
+        request: WriteRequest,
+        result: WriteResult,
+        code: str,
+        spec_json: str | None,
+        made: Sequence[mk.Mistake],
+        kept: Sequence[mk.Mistake],
+    ) -> WriteResult:
+        spec_json = result.spec_json if spec_json is None else spec_json
+        records = tuple(
+            FaultRecord(m.kind, m.call_index, m.detail, request.attempt, m in kept) for m in made
+        )
+        self.last_records = records
+        self.last_fault = records[0].kind if records else None
+        self.faults.extend(r.kind for r in records)
+        self.records.extend(records)
+        self._memo[code] = tuple(made)
+        raw = f"```python\n{code}```\n\nT_spec:\n```json\n{spec_json}\n```\n"
+        return replace(result, code=code, spec_json=spec_json, raw=raw, writer=self.name)
+
+    def _profile_key(self, request: WriteRequest) -> int:
+        parts = [
+            str(self._key(request)),
+            str(request.attempt),
+            request.feedback,
+            str(request.probe),
+        ]
+        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
+        return int.from_bytes(digest[:8], "big")
 
     def _key(self, request: WriteRequest) -> int:
         """A seed from the fault seed and the request's content, independent of call order."""
@@ -149,6 +337,34 @@ def _split(code: str, request: WriteRequest) -> _Code | None:
     first = min((c.line for c in parsed.calls if c.line is not None), default=len(lines) + 1)
     header = tuple(ln for i, ln in enumerate(lines, 1) if i < first and i not in call_lines)
     return _Code(header, parsed.calls)
+
+
+def _fresh(made: Sequence[mk.Mistake], kept: Sequence[mk.Mistake]) -> int:
+    return sum(1 for m in made if m not in kept)
+
+
+def _draft(code: str, request: WriteRequest) -> mk.Draft | None:
+    split = _split(code, request)
+    if split is None:
+        return None
+    n = len(request.frozen)
+    if tuple(split.calls[:n]) != tuple(request.frozen):
+        return None
+    return mk.Draft.of(split.header, split.calls, n)
+
+
+def _heed_hint(draft: mk.Draft, request: WriteRequest) -> mk.Draft:
+    """Heed "in a dark room": switch the light on before anything else, unless the code does."""
+    if not mk.dark_hint(request):
+        return draft
+    call = mk.light_call(request)
+    if call is None:
+        return draft
+    if any(c.skill == call.skill for c in draft.frozen) or any(
+        ln.call is not None and ln.call.skill == call.skill for ln in draft.body
+    ):
+        return draft
+    return draft.with_body((mk.Line(call.to_code(), call), *draft.body))
 
 
 Injected = tuple[str, int, str] | None

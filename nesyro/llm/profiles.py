@@ -1,0 +1,229 @@
+"""Mistake profiles: how often, and how, the fault injector makes a writer err like an LLM.
+
+A profile is frozen, typed data — a rate for every mistake kind of :mod:`nesyro.llm.mistakes`,
+per *call* (each newly written skill call errs independently, so long plans err more) or per
+*write* (one chance per answer, so a misread instruction hits a one-call plan as hard as a
+ten-call one), and how a repair round treats the mistakes it inherits (a repair edits the failed
+code: it fixes what the feedback names with probability ``fix_named``, anything else with
+``fix_unnamed``, and makes new mistakes at ``repair_new`` times the first write's rates).
+
+``--faults`` accepts ``none``, ``mild``, ``llm`` or a rate in [0, 1] (today's injector: one of
+the five original kinds in that fraction of first writes, repairs clean) —
+:func:`parse_faults`. The writer never looks at the task's id or type: what differs between
+tasks comes only from what their code and instruction offer to get wrong.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+__all__ = [
+    "LLM",
+    "MILD",
+    "NONE",
+    "PER_CALL",
+    "PER_WRITE",
+    "PROFILES",
+    "FaultProfile",
+    "parse_faults",
+]
+
+PER_CALL: tuple[str, ...] = (
+    "unknown_object",
+    "wrong_argument",
+    "missing_step",
+    "swapped_steps",
+    "syntax_error",
+    "hallucinated_skill",
+)
+"""Mistakes a writer makes on one call: each non-frozen call gets at most one."""
+
+PER_WRITE: tuple[str, ...] = (
+    "misread_count",
+    "misread_category",
+    "misread_target",
+    "overlooked_fact",
+    "overlooked_named",
+    "hint_ignored",
+    "spec_count",
+    "spec_category",
+    "spec_missing_atom",
+    "spec_extra_atom",
+)
+"""Mistakes a writer makes once per answer (in how it reads the instruction, the observation,
+or writes the T_spec)."""
+
+
+@dataclass(frozen=True)
+class FaultProfile:
+    """Rates of every mistake kind (probabilities in [0, 1]) and the repair behaviour.
+
+    Per call (each non-frozen call of the clean code, independently; at most one per call):
+    ``unknown_object`` (an argument named as an object that is not in the scene),
+    ``wrong_argument`` (another object of the same type, preferably the look-alike),
+    ``missing_step`` (the call is left out), ``swapped_steps`` (it trades places with the next
+    one), ``syntax_error`` (its parenthesis left open), ``hallucinated_skill`` (a skill not in
+    the library: ``grasp(x)``, ``move_to(x)``, ``open_gripper()``).
+
+    Per write: ``misread_count`` / ``misread_category`` / ``misread_target`` (the instruction
+    read wrongly — "two" as one, "tomatoes" as dice, the plate as the table — and code *and*
+    T_spec written for that reading), ``overlooked_fact`` (for each hidden property — locks,
+    contents, identities — the observation reports, the chance that what it says is overlooked
+    and the naive default assumed: an unseen lock is open, a look-alike is what it looks like),
+    ``overlooked_named`` (the same for a property the instruction itself draws attention to:
+    identity when it names "tomatoes"; salient, so overlooked less), ``hint_ignored`` (only
+    when the instruction carries a hint: "in a dark room" does not make the code switch the
+    light on first), and T_spec-only slips with correct code:
+    ``spec_count``, ``spec_category``, ``spec_missing_atom``, ``spec_extra_atom``.
+
+    ``heed_hint``: the writer acts on "in a dark room" (switches the light on first) unless it
+    makes the ``hint_ignored`` mistake. ``first_only``: mistakes only on first attempts and a
+    repair passes the clean writer through (today's float rates). ``max_per_write``: at most
+    this many mistakes in one answer.
+    """
+
+    name: str
+    unknown_object: float = 0.0
+    wrong_argument: float = 0.0
+    missing_step: float = 0.0
+    swapped_steps: float = 0.0
+    syntax_error: float = 0.0
+    hallucinated_skill: float = 0.0
+    misread_count: float = 0.0
+    misread_category: float = 0.0
+    misread_target: float = 0.0
+    overlooked_fact: float = 0.0
+    overlooked_named: float = 0.0
+    hint_ignored: float = 0.0
+    spec_count: float = 0.0
+    spec_category: float = 0.0
+    spec_missing_atom: float = 0.0
+    spec_extra_atom: float = 0.0
+    fix_named: float = 1.0
+    fix_unnamed: float = 1.0
+    repair_new: float = 0.0
+    heed_hint: bool = False
+    first_only: bool = True
+    max_per_write: int = 3
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.type in ("float", float) and not 0.0 <= v <= 1.0:
+                raise ValueError(
+                    f"fault profile {self.name!r}: {f.name} must be in [0, 1], got {v}"
+                )
+        if self.max_per_write < 1:
+            raise ValueError(f"fault profile {self.name!r}: max_per_write must be at least 1")
+
+    def rate(self, kind: str) -> float:
+        if kind not in PER_CALL and kind not in PER_WRITE:
+            raise ValueError(f"unknown mistake kind {kind!r}")
+        return float(getattr(self, kind))
+
+    @property
+    def per_call(self) -> dict[str, float]:
+        return {k: self.rate(k) for k in PER_CALL}
+
+    @property
+    def per_write(self) -> dict[str, float]:
+        return {k: self.rate(k) for k in PER_WRITE}
+
+    @property
+    def is_clean(self) -> bool:
+        return not self.heed_hint and not any(self.rate(k) for k in (*PER_CALL, *PER_WRITE))
+
+    def as_dict(self) -> dict[str, object]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "doc"}
+
+
+NONE = FaultProfile("none", doc="The clean offline writer: no mistakes.")
+
+MILD = FaultProfile(
+    "mild",
+    unknown_object=0.01,
+    wrong_argument=0.02,
+    missing_step=0.02,
+    swapped_steps=0.01,
+    syntax_error=0.01,
+    hallucinated_skill=0.01,
+    misread_count=0.03,
+    misread_category=0.02,
+    misread_target=0.02,
+    overlooked_fact=0.05,
+    hint_ignored=0.05,
+    spec_count=0.02,
+    spec_category=0.02,
+    spec_missing_atom=0.02,
+    spec_extra_atom=0.02,
+    fix_named=0.95,
+    fix_unnamed=0.3,
+    repair_new=0.25,
+    heed_hint=True,
+    first_only=False,
+    doc="A light touch: a careful model's occasional slip; repairs mostly mend them.",
+)
+
+LLM = FaultProfile(
+    "llm",
+    unknown_object=0.003,
+    wrong_argument=0.005,
+    missing_step=0.005,
+    swapped_steps=0.003,
+    syntax_error=0.001,
+    hallucinated_skill=0.003,
+    misread_count=0.02,
+    misread_category=0.04,
+    misread_target=0.01,
+    overlooked_fact=0.32,
+    overlooked_named=0.03,
+    hint_ignored=0.02,
+    spec_count=0.03,
+    spec_category=0.02,
+    spec_missing_atom=0.03,
+    spec_extra_atom=0.03,
+    fix_named=0.8,
+    fix_unnamed=0.15,
+    repair_new=0.5,
+    heed_hint=True,
+    first_only=False,
+    doc=(
+        "Calibrated so that CaP at Complete on the tabletop matches the paper's CaP at Complete "
+        "per task type (Table 2, last column: Relocation 90, Interaction 75, Auxiliary 85, "
+        "Long-Horizon 40 % SR) within 10 points, on calibration seeds 1000..1039 — never used "
+        "by the benchmark (seeds 0..9). The fit was made against the world with undocumented "
+        "hazards and sensing noise (issue 9 part 1). Per-call rates sum to 0.02, so a ten-call "
+        "plan errs in a call about one time in five; the per-write reading mistakes hit one-call "
+        "plans as hard. What the observation reports about a hidden property the instruction "
+        "does not mention (a lock, a drawer's contents) is overlooked in 32 % of writes each, one "
+        "it does mention (identity, when it says 'tomatoes') in 3 %. Reproduce with "
+        "benchmarks/bench_writer_profile.py."
+    ),
+)
+
+PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM)}
+
+
+def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
+    """``none``/``mild``/``llm`` -> that profile; a number (or numeric text) in [0, 1] -> the
+    float (today's injector); anything else is refused with one line."""
+    if isinstance(value, FaultProfile):
+        return value
+    if value is None:
+        return NONE
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        rate = float(value)
+    else:
+        text = str(value).strip().lower()
+        if text in PROFILES:
+            return PROFILES[text]
+        try:
+            rate = float(text)
+        except ValueError:
+            rate = -1.0
+    if not 0.0 <= rate <= 1.0:
+        raise ValueError(
+            f"unknown fault profile {str(value)!r}; choose none, mild, llm or a rate in [0, 1]"
+        )
+    return rate
