@@ -33,6 +33,7 @@ from rich.console import Console
 from rich.table import Table
 
 from nesyro.envs.base import Level
+from nesyro.envs.checker import world_domain
 from nesyro.envs.mujoco import MujocoTabletopEnv
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.pddl import plan_calls, planning_task
@@ -50,7 +51,7 @@ def run_plans(env: MujocoTabletopEnv, tasks: list[str], seeds: int) -> list[dict
             env.reset(seed, {"task": task, "level": Level.COMPLETE})
             reset_s = time.perf_counter() - t0
             dom, prob = planning_task(
-                env.domain, env.objects, env.full_knowledge(), env.current_task.goal
+                world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
             )
             res = planner.solve(dom, prob)
             ok = res.ok

@@ -15,7 +15,7 @@ pytest.importorskip("gymnasium_robotics")
 
 from nesyro.envs import tabletop
 from nesyro.envs.base import Level
-from nesyro.envs.checker import check_env
+from nesyro.envs.checker import check_env, world_domain
 from nesyro.envs.mujoco import MujocoTabletopEnv
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
@@ -31,7 +31,8 @@ def env() -> MujocoTabletopEnv:
 
 def run_plan(env: MujocoTabletopEnv, planner: FastDownward, task: str, seed: int) -> bool:
     env.reset(seed, {"task": task, "level": Level.COMPLETE})
-    dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(), env.current_task.goal)
+    goal = env.current_task.goal  # the world's optimal plan: the dark grasp is a hazard there
+    dom, prob = planning_task(world_domain(env), env.objects, env.full_knowledge(), goal)
     res = planner.solve(dom, prob)
     assert res.ok, f"{task} seed {seed}: no plan ({res.describe()})"
     for call in plan_calls(res.plan):  # type: ignore[union-attr]
