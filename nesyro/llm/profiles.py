@@ -142,21 +142,22 @@ NONE = FaultProfile("none", doc="The clean offline writer: no mistakes.")
 
 MILD = FaultProfile(
     "mild",
-    unknown_object=0.01,
-    wrong_argument=0.02,
-    missing_step=0.02,
-    swapped_steps=0.01,
-    syntax_error=0.01,
-    hallucinated_skill=0.01,
-    misread_count=0.03,
-    misread_category=0.02,
-    misread_target=0.02,
-    overlooked_fact=0.05,
-    hint_ignored=0.05,
-    spec_count=0.02,
-    spec_category=0.02,
-    spec_missing_atom=0.02,
-    spec_extra_atom=0.02,
+    unknown_object=0.002,
+    wrong_argument=0.002,
+    missing_step=0.002,
+    swapped_steps=0.002,
+    syntax_error=0.002,
+    hallucinated_skill=0.002,
+    misread_count=0.01,
+    misread_category=0.01,
+    misread_target=0.01,
+    overlooked_fact=0.1,
+    overlooked_named=0.01,
+    hint_ignored=0.01,
+    spec_count=0.01,
+    spec_category=0.01,
+    spec_missing_atom=0.01,
+    spec_extra_atom=0.01,
     fix_named=0.95,
     fix_unnamed=0.3,
     repair_new=0.25,
@@ -167,14 +168,14 @@ MILD = FaultProfile(
 
 LLM = FaultProfile(
     "llm",
-    unknown_object=0.003,
-    wrong_argument=0.005,
-    missing_step=0.005,
-    swapped_steps=0.003,
-    syntax_error=0.001,
-    hallucinated_skill=0.003,
+    unknown_object=0.005,
+    wrong_argument=0.007,
+    missing_step=0.008,
+    swapped_steps=0.004,
+    syntax_error=0.002,
+    hallucinated_skill=0.004,
     misread_count=0.02,
-    misread_category=0.04,
+    misread_category=0.05,
     misread_target=0.01,
     overlooked_fact=0.32,
     overlooked_named=0.03,
@@ -193,8 +194,8 @@ LLM = FaultProfile(
         "per task type (Table 2, last column: Relocation 90, Interaction 75, Auxiliary 85, "
         "Long-Horizon 40 % SR) within 10 points, on calibration seeds 1000..1039 — never used "
         "by the benchmark (seeds 0..9). The fit was made against the world with undocumented "
-        "hazards and sensing noise (issue 9 part 1). Per-call rates sum to 0.02, so a ten-call "
-        "plan errs in a call about one time in five; the per-write reading mistakes hit one-call "
+        "hazards and sensing noise (issue 9 part 1). Per-call rates sum to 0.03, so a ten-call "
+        "plan errs in a call about one time in four; the per-write reading mistakes hit one-call "
         "plans as hard. What the observation reports about a hidden property the instruction "
         "does not mention (a lock, a drawer's contents) is overlooked in 32 % of writes each, one "
         "it does mention (identity, when it says 'tomatoes') in 3 %. Reproduce with "
