@@ -142,14 +142,22 @@ def start_episode(
 FATAL_WRITER_ERRORS = ("auth", "not_found", "connection", "timeout", "missing_package")
 
 
+class EndpointFailure(RuntimeError):
+    """The writer's endpoint failed in a way no repair round can mend (timeout, auth, …).
+
+    Deliberately not a :class:`WriterError`: verification and the baselines treat a
+    WriterError as a failed write of the policy; this one must end the episode as an error."""
+
+
 def charge_failed_write(run: _Run, error: WriterError) -> None:
-    """Count the tokens of a write that failed, and re-raise what no retry can mend."""
+    """Count the tokens of a write that failed, and raise what no retry can mend."""
     for attempt in getattr(error, "attempts", ()):
         run.trace.costs.llm_calls += 1
         run.trace.costs.prompt_tokens += getattr(attempt, "prompt_tokens", 0)
         run.trace.costs.completion_tokens += getattr(attempt, "completion_tokens", 0)
-    if getattr(error, "kind", "") in FATAL_WRITER_ERRORS:
-        raise error
+    kind = getattr(error, "kind", "")
+    if kind in FATAL_WRITER_ERRORS:
+        raise EndpointFailure(f"writer endpoint failed ({kind}): {error}") from error
 
 
 def call_writer(run: _Run, writer: CodeWriter, request: WriteRequest) -> WriteResult:

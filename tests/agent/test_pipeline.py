@@ -164,3 +164,38 @@ def test_a_probe_that_observes_the_wrong_object_is_sent_back(fd):
             assert trace.success and trace.irreversible_actions == 0
             return
     pytest.fail("no probe was written with a wrong argument")
+
+
+class _TimedOutWriter:
+    """A writer whose endpoint times out (the boundary we do not own)."""
+
+    name = "timed-out"
+
+    def write(self, request):
+        from nesyro.llm.writer import WriterError
+
+        err = WriterError("chat request to http://127.0.0.1:9/v1 timed out after 30 s")
+        err.kind = "timeout"
+        raise err
+
+
+@pytest.mark.parametrize("method", ["nesyro", "cap", "llm-planner"])
+def test_an_endpoint_timeout_ends_the_episode_as_an_error(method, fd) -> None:
+    trace = agent(method, fd, writer=_TimedOutWriter()).run(make("tabletop"), "interaction-one",
+                                                             "high", 0)
+    assert trace.status == "error" and "timeout" in trace.error and "timed out" in trace.error
+
+
+def test_an_unreadable_instruction_is_a_failed_policy_not_an_error(fd) -> None:
+    class Refuses:
+        name = "refuses"
+
+        def write(self, request):
+            from nesyro.llm.writer import WriterError
+
+            raise WriterError("cannot read the instruction")
+
+    trace = agent("nesyro", fd, writer=Refuses()).run(make("tabletop"), "interaction-one",
+                                                     "high", 0)
+    assert trace.status == "ok" and not trace.success
+    assert trace.root.status == "verification_failed"
