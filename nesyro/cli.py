@@ -262,6 +262,14 @@ def run_cmd(
             "--episode/--no-episode", help="show the hidden truth and the optimal plan first"
         ),
     ] = True,
+    view_page: Annotated[
+        bool,
+        typer.Option(
+            "--view",
+            help="write the run as an HTML page (next to --trace, else nesyro-run-TASK-LEVEL-"
+            "SEED.html) and open it when a display exists",
+        ),
+    ] = False,
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
     from nesyro.agent.build import METHODS, make_agent, needs_csc
@@ -362,8 +370,75 @@ def run_cmd(
         with open(trace, "w", encoding="utf-8") as fh:
             fh.write(result.dumps())
         err.print(f"trace written to {trace}")
+    if view_page:
+        _write_run_view(result, trace, task, level, seed)
     if result.status == "error":
         raise typer.Exit(1)
+
+
+def _write_run_view(result: Any, trace: str | None, task: str, level: str, seed: int) -> None:
+    from pathlib import Path
+
+    from nesyro.view.page import ViewError, trace_page
+    from nesyro.view.serve import open_in_browser
+
+    slug = "".join(c if c.isalnum() or c in "-_" else "-" for c in task)[:40]
+    page = Path(trace).with_suffix(".html") if trace else Path(
+        f"nesyro-run-{slug}-{level}-{seed}.html"
+    )
+    try:
+        page.write_text(trace_page(result.to_json()), encoding="utf-8")
+    except (ViewError, OSError) as e:
+        err.print(f"[bold red]error:[/] no page written: {e}", highlight=False)
+        return
+    opened = open_in_browser(page)
+    err.print(f"page written to {page}" + (" (opened in the browser)" if opened else ""))
+
+
+@app.command("view")
+def view_cmd(
+    path: Annotated[str, typer.Argument(help="a trace (JSON) or a results database (SQLite)")],
+    output: Annotated[
+        str | None, typer.Option("--output", "-o", help="the HTML file (default: PATH.html)")
+    ] = None,
+    serve: Annotated[
+        bool, typer.Option("--serve", help="serve the page on 127.0.0.1 instead of writing it")
+    ] = False,
+    port: Annotated[int, typer.Option(help="port for --serve (0: any free port)")] = 8765,
+    open_page: Annotated[
+        bool, typer.Option("--open", help="open the page in the browser (needs a display)")
+    ] = False,
+) -> None:
+    """See a run in the browser: a trace's policy tree, or a sweep's tables and episodes."""
+    from nesyro.view.page import ViewError, write_page
+    from nesyro.view.serve import make_server, open_in_browser
+
+    try:
+        if serve:
+            server = make_server(path, port)
+        else:
+            page = write_page(path, output)
+    except ViewError as e:
+        _fail(str(e))
+        return
+    except OSError as e:
+        _fail(f"cannot serve on 127.0.0.1:{port}: {e}")
+        return
+    if not serve:
+        out.print(f"page written to {page}")
+        if open_page and not open_in_browser(page):
+            err.print("no display here: open the file in a browser")
+        return
+    url = f"http://127.0.0.1:{server.server_address[1]}/"
+    out.print(f"serving {path} at {url} (Ctrl-C stops)")
+    if open_page:
+        open_in_browser(url)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.server_close()
 
 
 @app.command("calibrate")

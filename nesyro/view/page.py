@@ -55,7 +55,7 @@ def load_trace(source: str | Path | Mapping[str, Any]) -> dict[str, Any]:
             data = json.loads(text)
         except json.JSONDecodeError as e:
             raise ViewError(
-                f"{where}: not valid JSON (truncated or corrupt? {e.msg} at line {e.lineno} "
+                f"{where}: not valid JSON, truncated or corrupt ({e.msg}: line {e.lineno}, "
                 f"column {e.colno})"
             ) from None
     if not isinstance(data, dict):
