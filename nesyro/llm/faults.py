@@ -96,12 +96,15 @@ class FaultInjector:
         self.profile = profile
         self._memo: dict[str, tuple[mk.Mistake, ...]] = {}
         self.last_records: tuple[FaultRecord, ...] = ()
+        self.last_fault: str | None = None
+        self.faults: list[str] = []
+        self.records: list[FaultRecord] = []
+        self.writer = writer
+        self.seed = seed
+        self.kinds = tuple(kinds)
         if profile is not None:
-            self.writer, self.seed, self.rate, self.kinds = writer, seed, 0.0, tuple(kinds)
+            self.rate = 0.0
             self.name = f"{writer.name}+{profile.name}"
-            self.last_fault = None
-            self.faults = []
-            self.records = []
             return
         if not 0.0 <= rate <= 1.0:
             raise ValueError(f"fault rate must be in [0, 1], got {rate}")
@@ -111,14 +114,8 @@ class FaultInjector:
                 f"unknown fault kind(s) {', '.join(unknown) or '(none given)'}; "
                 f"choose from {', '.join(ALL_FAULTS)}"
             )
-        self.writer = writer
         self.rate = rate
-        self.seed = seed
-        self.kinds = tuple(kinds)
         self.name = f"{writer.name}+faults({rate:g})"
-        self.last_fault: str | None = None
-        self.faults: list[str] = []
-        self.records: list[FaultRecord] = []
 
     # -- CodeWriter ------------------------------------------------------------------------
     def write(self, request: WriteRequest) -> WriteResult:
@@ -183,8 +180,10 @@ class FaultInjector:
                 for pred in mk.hidden_known(request):
                     rate = profile.overlooked_named if pred in named else profile.overlooked_fact
                     hit = rng.random() < rate * scale
-                    if hit and len(fresh) < budget and not any(
-                        m.kind == kind and m.params == (pred,) for m in reading
+                    if (
+                        hit
+                        and len(fresh) < budget
+                        and not any(m.kind == kind and m.params == (pred,) for m in reading)
                     ):
                         fresh.append(mk.overlooked(pred))
                 continue

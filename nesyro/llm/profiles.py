@@ -11,6 +11,14 @@ code: it fixes what the feedback names with probability ``fix_named``, anything 
 the five original kinds in that fraction of first writes, repairs clean) —
 :func:`parse_faults`. The writer never looks at the task's id or type: what differs between
 tasks comes only from what their code and instruction offer to get wrong.
+
+The ``llm`` profile is fitted on calibration seeds 1000..1039, which the benchmark never uses
+(it runs seeds 0..9), against the world with undocumented hazards and sensing noise. CaP at
+Complete on the tabletop, SR %, ours (calibration seeds / benchmark seeds) vs the paper:
+Object Relocation 93.8 / 85 vs 90, Object Interaction 77.5 / 80 vs 75, Auxiliary
+Manipulation 77.5 / 80 vs 85, Long-Horizon 45 / 55 vs 40 (20 episodes per type on the
+benchmark seeds: a standard error of about 10 points). ``benchmarks/bench_writer_profile.py``
+reproduces the table; the clean writer (``none``) scores 100 everywhere.
 """
 
 from __future__ import annotations
