@@ -104,9 +104,11 @@ def calibrate(
             ]
             if not calls:
                 continue
-            prefix = csc.policy_prefix(env.domain, env.objects, belief, instruction, calls)
             for call in calls:
-                scores[call.skill].append(csc.score(prefix, call).value)
+                # scored as validation scores it, through the one entry point; each call on
+                # its own (they are alternatives at this state, not one policy)
+                value = csc.judge(env.domain, env.objects, belief, instruction, [call], 0).value
+                scores[call.skill].append(value)
                 if progress:
                     progress(f"{call.skill}: {scores[call.skill][-1]:.3f}")
     pooled = sorted(v for vs in scores.values() for v in vs)

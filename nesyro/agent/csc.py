@@ -1,18 +1,38 @@
 """Common Sense Confidence: a causal LM's plausibility of a skill call in context (Φ_vali).
 
-See :mod:`nesyro.agent.validation` for the normalisation. The prompt is the paper's CSC
-Computation Prompt; the skill's code is the continuation whose tokens are scored.
+Two ways to turn the language model's token probabilities into CSC ∈ [0, 1]:
+
+* ``"verdict"`` (the default) — contrastive, KnowNo-style multiple choice over the outcome.
+  The call is written as the next line of a list of demonstrations retrieved *for its
+  situation* (same skill, nearest "before", as many that succeeded as that failed), and the
+  model's probabilities of the two answers ``success: true`` / ``success: false`` are
+  normalised over that option set: CSC = p(true) / (p(true) + p(false)). The code's own
+  tokens are context, not what is scored, so token frequency and snippet length cancel out
+  (the old score put every sensing skill at ~0.01 because ``inspect`` is a rare word). The
+  situation shown is the call's relevant observation plus the facts common sense weighs —
+  light, liquids, identities, locks (:func:`nesyro.agent.demos.call_facts`) — in the belief
+  reached by the policy's earlier calls.
+* ``"perplexity"`` — the paper's literal reading: exp(mean token log-probability) of the
+  call's code in the CSC Computation Prompt. Kept for comparison (``bench_csc_auc.py``).
+
+The prompt prefix (role, instruction, object list) is shared by every skill of a pass and
+stays in the scorer's cache; each skill's demonstrations and question are decoded on top of
+it once for both answers (:func:`nesyro.llm.scoring.score_options`).
 """
 
 from __future__ import annotations
 
+import math
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
 
-from nesyro.agent.demos import Demo, DemoRetriever, demo_query, relevant_observation
-from nesyro.llm.prompts import render
-from nesyro.llm.scoring import Scorer
+from nesyro.agent.demos import Demo, DemoRetriever, call_facts, demo_query
+from nesyro.llm.prompts import PromptError, fields, render
+from nesyro.llm.scoring import Scorer, score_options
 from nesyro.symbolic.atoms import Obj
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
@@ -45,8 +65,73 @@ def compact(demo: Demo) -> str:
     )
 
 
+METHODS = ("verdict", "perplexity")
+DEFAULT_METHOD = "verdict"
+#: The option set of a verdict: the answers after ``success:``, one token each.
+VERDICT_OPTIONS = (" true", " false")
+VERDICT_TEMPLATE = "csc_verdict"
+
+
+def verdict_template() -> str:
+    """The verdict prompt's prefix template (``$NESYRO_PROMPTS/csc_verdict.txt`` overrides)."""
+    override = os.environ.get("NESYRO_PROMPTS")
+    if override and (Path(override) / f"{VERDICT_TEMPLATE}.txt").exists():
+        return (Path(override) / f"{VERDICT_TEMPLATE}.txt").read_text(encoding="utf-8")
+    return (
+        resources.files("nesyro.llm")
+        .joinpath(f"prompts/{VERDICT_TEMPLATE}.txt")
+        .read_text("utf-8")
+    )
+
+
+def _render_verdict(**values: str) -> str:
+    text = verdict_template()
+    if set(fields(text)) != set(values):
+        raise PromptError(
+            f"prompt {VERDICT_TEMPLATE!r} has fields {fields(text)}, given {sorted(values)}"
+        )
+    return text.format(**values)
+
+
+def demo_line(demo: Demo) -> str:
+    """A demonstration as one line of the verdict prompt (the question has the same shape)."""
+    return (
+        f"before: {', '.join(demo.initial_observation) or 'nothing known'}; "
+        f"action: {demo.action}; success: {str(demo.success).lower()}"
+    )
+
+
+def question(facts: Sequence[str], call: SkillCall) -> str:
+    return f"before: {', '.join(facts) or 'nothing known'}; action: {call.to_code()}; success:"
+
+
+def belief_at(
+    domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Sequence[SkillCall], n: int
+) -> Belief:
+    """The belief ``calls[n]`` will be executed in, if ``calls[:n]`` do what their documentation
+    says (validation hands over o≤t; ``turn_on_light`` before ``pick`` must count)."""
+    for c in calls[:n]:
+        try:
+            g = domain.ground(c.skill, c.args, objects)
+        except DomainError:
+            continue
+        belief = belief.assume(g.effects)
+    return belief
+
+
+def verdict_value(true_logprob: float, false_logprob: float) -> float:
+    """p(true) / (p(true) + p(false)) from the two answers' log-probabilities, stably."""
+    d = false_logprob - true_logprob
+    if d > 0:
+        e = math.exp(-d)
+        return e / (1.0 + e)
+    return 1.0 / (1.0 + math.exp(d))
+
+
 class CommonSenseConfidence:
     """Scores skill calls of one policy against a shared prompt prefix."""
+
+    METHODS = METHODS
 
     def __init__(
         self,
@@ -54,7 +139,14 @@ class CommonSenseConfidence:
         retriever: DemoRetriever | None = None,
         demos_per_skill: int = 2,
         max_demos: int = 4,
+        method: str = DEFAULT_METHOD,
+        demos_per_outcome: int = 2,
     ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown CSC method {method!r}; methods are: {', '.join(METHODS)}")
+        self.method = method
+        self.demos_per_outcome = demos_per_outcome
+        self._memo: dict[tuple[str, str], CSCResult] = {}
         self.scorer = scorer
         self.retriever = retriever
         self.demos_per_skill = demos_per_skill
@@ -76,7 +168,7 @@ class CommonSenseConfidence:
                 ground = domain.ground(call.skill, call.args, objects)
             except DomainError:
                 continue
-            query = demo_query(str(call), relevant_observation(belief, ground))
+            query = demo_query(str(call), call_facts(domain, objects, belief, ground))
             for d in self.retriever.retrieve(call.skill, query, self.demos_per_skill):
                 if compact(d) not in chosen:
                     chosen.append(compact(d))
@@ -132,8 +224,71 @@ class CommonSenseConfidence:
         """CSC of ``calls[n]`` in its policy: the one entry point validation uses, so how the
         score is computed (absolute likelihood, contrastive against alternatives, …) is this
         class's choice alone."""
-        prefix = self.policy_prefix(domain, objects, belief, goal, calls)
-        return self.score(prefix, calls[n])
+        if self.method == "perplexity":
+            prefix = self.policy_prefix(domain, objects, belief, goal, calls)
+            return self.score(prefix, calls[n])
+        return self.verdict(domain, objects, belief, goal, calls, n)
+
+    # -- the contrastive verdict --------------------------------------------------------------
+    def verdict_prefix(self, objects: Sequence[Obj], goal: str) -> str:
+        """What every skill of an episode's passes shares: role, instruction, object list."""
+        return _render_verdict(
+            instruction=goal, object_list=", ".join(sorted(o.name for o in objects))
+        )
+
+    def verdict_stem(
+        self,
+        domain: Domain,
+        objects: Sequence[Obj],
+        belief: Belief,
+        calls: Sequence[SkillCall],
+        n: int,
+    ) -> str:
+        """The skill's own part: demonstrations retrieved for its situation, then its question."""
+        call = calls[n]
+        b = belief_at(domain, objects, belief, calls, n)
+        try:
+            ground = domain.ground(call.skill, call.args, objects)
+            facts = call_facts(domain, objects, b, ground)
+        except DomainError:
+            facts = ()
+        demos: Sequence[Demo] = ()
+        if self.retriever is not None:
+            demos = self.retriever.retrieve_contrastive(
+                call.skill, str(call), facts, self.demos_per_outcome
+            )
+        lines = [demo_line(d) for d in demos]
+        return "".join(f"{ln}\n" for ln in lines) + question(facts, call)
+
+    def verdict(
+        self,
+        domain: Domain,
+        objects: Sequence[Obj],
+        belief: Belief,
+        goal: str,
+        calls: Sequence[SkillCall],
+        n: int,
+    ) -> CSCResult:
+        prefix = self.verdict_prefix(objects, goal)
+        stem = self.verdict_stem(domain, objects, belief, calls, n)
+        return self.score_verdict(prefix, stem)
+
+    def score_verdict(self, prefix: str, stem: str) -> CSCResult:
+        """CSC of one question: its two answers scored over the cached prefix, normalised."""
+        t0 = time.perf_counter()
+        key = (prefix, stem)
+        hit = self._memo.get(key)
+        if hit is None:
+            yes, no = score_options(self.scorer, prefix, stem, VERDICT_OPTIONS)
+            value = verdict_value(yes.total_logprob, no.total_logprob)
+            hit = CSCResult(
+                value, (*yes.tokens, *no.tokens), (*yes.logprobs, *no.logprobs), 0.0
+            )
+            if len(self._memo) > 4096:
+                self._memo.clear()
+            self._memo[key] = hit
+        self.calls += 1
+        return CSCResult(hit.value, hit.tokens, hit.logprobs, time.perf_counter() - t0)
 
     def score(self, prefix: str, call: SkillCall) -> CSCResult:
         t0 = time.perf_counter()

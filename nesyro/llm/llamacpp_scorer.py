@@ -275,6 +275,10 @@ class LlamaCppScorer:
         self._kv_tokens: list[int] = []
         self._prefix_tokens: tuple[int, ...] = ()
         self._prefix_logits: np.ndarray | None = None
+        self._stem_key: tuple[tuple[int, ...], tuple[int, ...]] | None = None
+        #: Whether the cached prefix was decoded from position 0 in one go (score_options).
+        self._prefix_exact = False
+        self._stem_logits: np.ndarray | None = None
         #: Tokens run through the model so far; makes the prefix reuse observable.
         self.evaluated_tokens = 0
 
@@ -310,6 +314,89 @@ class LlamaCppScorer:
             tokens=tuple(self._piece(t) for t in cont_tokens),
             logprobs=tuple(logprobs),
         )
+
+    def score_options(
+        self, prefix: str, stem: str, options: Sequence[str]
+    ) -> list[TokenScores]:
+        """Log-probabilities of each of ``options`` as the continuation of ``prefix + stem``.
+
+        Built for many short questions against one long context (every skill of a validation
+        pass, each with its own alternatives): ``prefix`` is the part they share and stays in
+        the KV cache across calls; ``stem`` (a skill's question) is decoded on top of it once
+        for all its options; each option is decoded from the stem's state (an option of one
+        token costs nothing more: the stem's last logits score it).
+
+        Deterministic whatever was cached: each segment is decoded in its own calls starting at
+        a fixed position — the prefix from 0 (a prefix that differs from the cached one is
+        evaluated from scratch, never from the middle), the stem right after it, each option
+        right after the stem — so a cached and a fresh evaluation run the same arithmetic.
+        """
+        prefix_tokens = self._tokenize_prefix(prefix)
+        stem_tokens = self._tokenize(stem, add_special=False, parse_special=False) if stem else []
+        opts = [self._tokenize(o, add_special=False, parse_special=False) for o in options]
+        if not opts or any(not o for o in opts):
+            raise ValueError("every option must have at least one token")
+        longest = max(len(o) for o in opts)
+        needed = len(prefix_tokens) + len(stem_tokens) + longest - 1
+        if needed > self.n_ctx:
+            raise ValueError(
+                f"prefix ({len(prefix_tokens)}) + stem ({len(stem_tokens)}) + option "
+                f"({longest}) tokens exceed the context window n_ctx={self.n_ctx}"
+            )
+        with self._lock:
+            if self._ctx is None:
+                raise RuntimeError("scorer has been closed")
+            try:
+                first = self._segment_logits(prefix_tokens, stem_tokens)
+                base = len(prefix_tokens) + len(stem_tokens)
+                out: list[TokenScores] = []
+                for toks in opts:
+                    self._truncate_kv(base)
+                    rest = self._decode(toks[:-1], output_from=base) if len(toks) > 1 else None
+                    logits = first[None, :] if rest is None else np.concatenate(
+                        [first[None, :], rest], axis=0
+                    )
+                    lps = _token_logprobs(logits, toks)
+                    out.append(TokenScores(tuple(self._piece(t) for t in toks), tuple(lps)))
+                self._truncate_kv(base)
+            except BaseException:
+                self._reset_cache()
+                raise
+        return out
+
+    def _segment_logits(self, prefix: list[int], stem: list[int]) -> np.ndarray:
+        """Next-token logits after ``prefix + stem``, decoding each segment from its fixed start."""
+        n_prefix = len(prefix)
+        key = (tuple(prefix), tuple(stem))
+        if (
+            self._stem_key == key
+            and self._stem_logits is not None
+            and self._kv_tokens[: n_prefix + len(stem)] == [*prefix, *stem]
+        ):
+            return self._stem_logits
+        for _ in range(2):
+            if (
+                not self._prefix_exact
+                or self._kv_tokens[:n_prefix] != prefix
+                or tuple(prefix) != self._prefix_tokens
+                or self._prefix_logits is None
+            ):
+                self._reset_cache()
+                last = self._decode(prefix, output_from=n_prefix - 1)[0]
+                self._prefix_tokens = tuple(prefix)
+                self._prefix_logits = last
+                self._prefix_exact = True
+            self._truncate_kv(n_prefix)
+            if len(self._kv_tokens) == n_prefix:
+                break
+            self._prefix_exact = False  # llama.cpp refused to cut the cache: evaluate afresh
+        assert self._prefix_logits is not None
+        if stem:
+            row = self._decode(stem, output_from=n_prefix + len(stem) - 1)[0]
+        else:
+            row = self._prefix_logits
+        self._stem_key, self._stem_logits = key, row
+        return row
 
     def tokenize(self, text: str) -> list[int]:
         """Token ids of ``text`` as a continuation would be tokenised (no BOS)."""
@@ -379,6 +466,8 @@ class LlamaCppScorer:
         self._kv_tokens = []
         self._prefix_tokens = ()
         self._prefix_logits = None
+        self._stem_key = self._stem_logits = None
+        self._prefix_exact = False
         if self._ctx is not None:
             self._lib.llama_memory_clear(self._memory, True)
 
@@ -438,6 +527,7 @@ class LlamaCppScorer:
             # Re-evaluate at least the last prefix token: its logits are needed.
             keep = min(_common_prefix_len(self._kv_tokens, prefix), n_prefix - 1)
             self._prefix_logits = None
+            self._prefix_exact = keep == 0
             self._truncate_kv(keep)
             first_row = self._decode(prefix[len(self._kv_tokens) :], output_from=n_prefix - 1)[0]
             self._prefix_tokens = tuple(prefix)

@@ -19,6 +19,7 @@ __all__ = [
     "ScorerUnavailable",
     "TokenScores",
     "csc_from_logprobs",
+    "score_options",
 ]
 
 CSC_INSTALL_HINT = 'pip install "nesyro[csc]"'
@@ -76,6 +77,21 @@ class Scorer(Protocol):
     def score(self, prefix: str, continuation: str) -> TokenScores:
         """Return log-probabilities of ``continuation``'s tokens given ``prefix``."""
         ...
+
+
+def score_options(
+    scorer: Scorer, prefix: str, stem: str, options: Sequence[str]
+) -> list[TokenScores]:
+    """Each of ``options`` scored as the continuation of ``prefix + stem``.
+
+    A scorer with a ``score_options`` method of its own (llama.cpp: the prefix stays cached,
+    the stem is decoded once for all options) does it in one pass; any other scorer is asked
+    once per option with ``score(prefix + stem, option)``.
+    """
+    own = getattr(scorer, "score_options", None)
+    if callable(own):
+        return list(own(prefix, stem, options))
+    return [scorer.score(prefix + stem, option) for option in options]
 
 
 def csc_from_logprobs(logprobs: Sequence[float]) -> float:

@@ -16,9 +16,12 @@ from nesyro.agent.demos import (
     DemoRetriever,
     demo_query,
     dumps,
+    call_facts,
+    contradicted,
     generate_demos,
+    load_commonsense,
     load_demos,
-    relevant_observation,
+    load_generated,
     source_data_path,
     tokenize,
 )
@@ -57,7 +60,7 @@ def _open_drawer_query() -> str:
 # -- the packaged library ---------------------------------------------------------------------
 def test_packaged_library_covers_every_skill_with_both_outcomes(library: tuple[Demo, ...]) -> None:
     assert len(library) >= 400
-    by_skill = Counter((d.skill, d.success) for d in library)
+    by_skill = Counter((d.skill, d.success) for d in load_generated())
     for skill in DOMAIN.skill_names:
         assert by_skill[skill, True] > 0, f"{skill} has no successful demo"
         if skill not in ALWAYS_SUCCEEDS:
@@ -70,7 +73,8 @@ def test_packaged_library_covers_every_skill_with_both_outcomes(library: tuple[D
 
 def test_library_has_no_duplicates_and_is_sorted(library: tuple[Demo, ...]) -> None:
     assert len(set(library)) == len(library)
-    assert list(library) == sorted(library, key=Demo.sort_key)
+    for part in (load_generated(), load_commonsense()):
+        assert list(part) == sorted(part, key=Demo.sort_key)
 
 
 def test_regenerating_gives_the_packaged_bytes() -> None:
@@ -85,7 +89,8 @@ def test_every_call_includes_sensing_and_hazard_outcomes(library: tuple[Demo, ..
     for skill in DOMAIN.skills:
         for hazard in skill.hazards:
             assert hazard.message in notes, f"no demo of {skill.name}'s hazard"
-    sensed = [d for d in library if d.skill in ("inspect", "check_lock", "look_in") and d.success]
+    sensed = [d for d in load_generated()
+              if d.skill in ("inspect", "check_lock", "look_in") and d.success]
     assert sensed and all(d.note.startswith("succeeded; sensed ") for d in sensed)
 
 
@@ -105,7 +110,6 @@ def test_json_round_trip_and_literal_syntax(library: tuple[Demo, ...]) -> None:
         assert demo.action.startswith(f"{demo.skill}(")
         for literal in (*demo.initial_observation, *demo.post_observation):
             assert _LITERAL.match(literal), literal
-        assert len(demo.initial_observation) == len(demo.post_observation)
 
 
 def test_from_json_names_what_is_missing() -> None:
@@ -147,9 +151,9 @@ def test_demo_matches_a_live_transition(library: tuple[Demo, ...]) -> None:
         pytest.fail("no seed hides the locked drawer's lock")
     history = History().add(obs)
     ground = env.domain.ground("open_drawer", (drawer,), env.objects)
-    before = relevant_observation(history.belief(), ground)
+    before = call_facts(env.domain, env.objects, history.belief(), ground)
     obs, info = env.step(SkillCall("open_drawer", (drawer,)))
-    after = relevant_observation(history.add(obs).belief(), ground)
+    after = call_facts(env.domain, env.objects, history.add(obs).belief(), ground)
     assert info["hazard"] and f"unknown locked({drawer})" in before
     live = Demo("open_drawer", f"open_drawer({drawer})", before, after, False, info["hazard"])
     assert live in set(library)
@@ -204,3 +208,54 @@ def test_missing_bm25s_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> N
     monkeypatch.setattr(demos_mod.importlib, "import_module", fake)
     with pytest.raises(RuntimeError, match="pip install bm25s"):
         DemoRetriever(())
+
+
+# -- common sense -----------------------------------------------------------------------------
+def test_commonsense_demos_are_on_objects_of_no_scene() -> None:
+    names = {o.name for scene in ("tabletop", "realworld") for o in _objects(scene)}
+    for demo in load_commonsense():
+        args = demo.action[demo.action.index("(") + 1 : -1].split(", ")
+        assert not set(args) & names, demo.action
+
+
+def _objects(scene: str) -> tuple:
+    env = make(scene)
+    env.reset(0)
+    return env.objects
+
+
+def test_a_simulated_dark_grasp_success_is_overruled_by_common_sense() -> None:
+    dark = Demo("pick", "pick(tomato_1, table)",
+                ("at(tomato_1, table)", "hand_empty()", "not holding(tomato_1)", "not lit()"),
+                (), True, "succeeded")
+    lit = Demo("pick", "pick(tomato_1, table)",
+               ("at(tomato_1, table)", "hand_empty()", "not holding(tomato_1)", "lit()"),
+               (), True, "succeeded")
+    common = load_commonsense()
+    assert contradicted(dark, common, ("tomato", "trash", "die"))
+    assert not contradicted(lit, common, ("tomato", "trash", "die"))
+    # so the packaged library shows no grasp in the dark that succeeded
+    assert not [d for d in load_demos() if d.skill == "pick" and d.success
+                and "not lit()" in d.initial_observation]
+
+
+def test_call_facts_show_light_liquid_and_lock() -> None:
+    env = make("realworld")
+    obs, _, _ = env.reset(3, {"task": "auxiliary-die", "level": "high"})
+    belief = History().add(obs).belief()
+    g = env.domain.ground("pick", ("paper_cup", "table"), env.objects)
+    facts = call_facts(env.domain, env.objects, belief, g)
+    assert "unknown lit()" in facts or "not lit()" in facts
+    assert "has_liquid(paper_cup)" in facts
+    g = env.domain.ground("open_drawer", ("drawer_top",), env.objects)
+    facts = call_facts(env.domain, env.objects, belief, g)
+    assert any(f.endswith("locked(drawer_top)") for f in facts)
+
+
+def test_contrastive_retrieval_is_balanced_and_finds_the_dark_grasp(
+    retriever: DemoRetriever,
+) -> None:
+    facts = ["at(tomato_1, table)", "hand_empty()", "not holding(tomato_1)", "not lit()"]
+    found = retriever.retrieve_contrastive("pick", "pick(tomato_1, table)", facts, 2)
+    assert sum(d.success for d in found) == 2 and sum(not d.success for d in found) == 2
+    assert any("not lit()" in d.initial_observation and not d.success for d in found)
