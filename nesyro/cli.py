@@ -383,8 +383,10 @@ def _write_run_view(result: Any, trace: str | None, task: str, level: str, seed:
     from nesyro.view.serve import open_in_browser
 
     slug = "".join(c if c.isalnum() or c in "-_" else "-" for c in task)[:40]
-    page = Path(trace).with_suffix(".html") if trace else Path(
-        f"nesyro-run-{slug}-{level}-{seed}.html"
+    page = (
+        Path(trace).with_suffix(".html")
+        if trace
+        else Path(f"nesyro-run-{slug}-{level}-{seed}.html")
     )
     try:
         page.write_text(trace_page(result.to_json()), encoding="utf-8")

@@ -36,6 +36,8 @@ def make_server(source: str | Path, port: int = 0, plots: bool = True) -> Thread
                     return self._send(episode_page(src, int(m.group(1))).encode())
                 except ViewError as e:
                     return self._send(str(e).encode(), HTTPStatus.NOT_FOUND, "text/plain")
+            if path == "/favicon.ico":
+                return self._send(b"", HTTPStatus.NO_CONTENT, "text/plain")
             return self._send(b"not found", HTTPStatus.NOT_FOUND, "text/plain")
 
         def _send(
