@@ -4,7 +4,12 @@ Why: NeSyRo scores every candidate skill snippet against the same long task
 context, so the cost that matters is the warm per-skill latency; the cold
 figure is what a scorer without prefix reuse would pay on every call.
 
-Run: python benchmarks/bench_csc.py [--repeats 5] [--threads N]
+A second table scores real validation calls (a dark tabletop episode, a five-call policy)
+through ``CommonSenseConfidence.judge`` with each CSC method — ``perplexity`` (the old score)
+and ``verdict`` (the contrastive one) — cold (nothing cached) and warm (the pass's shared prefix
+cached), and checks that cold and warm give the same CSC.
+
+Run: python benchmarks/bench_csc.py [--repeats 5] [--threads N] [--only-validation]
 Needs the CSC extra: pip install "nesyro[csc]". The machine's load average is
 printed too, since other processes competing for the cores skew the figures.
 """
@@ -78,8 +83,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="rounds over all skills")
     parser.add_argument("--threads", type=int, default=None, help="llama.cpp threads")
+    parser.add_argument("--only-validation", action="store_true",
+                        help="only the validation-call table")
     args = parser.parse_args()
     console = Console()
+    if args.only_validation:
+        return validation_table(console, args.threads, args.repeats)
 
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -131,14 +140,77 @@ def main() -> int:
     c, w = _ms(all_cold), _ms(all_warm)
     table.add_row("[b]median, all skills[/b]", "", "", f"{c:.0f}", f"{w:.1f}", f"{c / w:.1f}x")
     console.print(table)
-    threads = args.threads or len(os.sched_getaffinity(0))
+    threads = scorer_threads(args.threads)
     console.print(
         f"prompt: {n_prefix} tokens; threads: {threads}; model load: {load_s:.2f} s; "
         f"{args.repeats} repeats; load average before/after: "
         f"{load_before:.2f}/{os.getloadavg()[0]:.2f}"
     )
     scorer.close()
+    return validation_table(console, args.threads, args.repeats)
+
+
+def validation_table(console: Console, threads: int | None, repeats: int) -> int:
+    """ms per judged call, cold and warm, per CSC method, on a real validation pass."""
+    from nesyro.agent.csc import METHODS, CommonSenseConfidence
+    from nesyro.agent.demos import DemoRetriever
+    from nesyro.envs.registry import make
+    from nesyro.symbolic.belief import History
+    from nesyro.symbolic.calls import SkillCall
+
+    try:
+        scorer = LlamaCppScorer(n_threads=threads)
+    except ScorerUnavailable as exc:
+        console.print(f"[red]CSC scorer unavailable:[/red] {exc}")
+        return 1
+    env = make("tabletop", sensing_noise=False)
+    obs, goal, _ = env.reset(300_003, {"task": "auxiliary-tomatoes", "level": "high"})
+    belief = History().add(obs).belief()
+    calls = [
+        SkillCall("turn_on_light", ("lamp_switch",)),
+        SkillCall("inspect", ("tomato_1",)),
+        SkillCall("pick", ("tomato_1", "table")),
+        SkillCall("place", ("tomato_1", "plate")),
+        SkillCall("open_drawer", ("drawer_top",)),
+    ]
+    retriever = DemoRetriever()
+    table = Table(title=f"CSC per validation call ({scorer.name}, {scorer_threads(threads)} threads)")
+    for col in ("method", "cold ms", "warm ms", "cold/warm", "max |cold - warm|"):
+        table.add_column(col, justify="right" if col != "method" else "left")
+    for method in METHODS:
+        csc = CommonSenseConfidence(scorer, retriever, method=method)
+        cold: list[float] = []
+        warm: list[float] = []
+        diff = 0.0
+        for _ in range(repeats):
+            values_cold = []
+            for n in range(len(calls)):
+                scorer.reset()
+                csc._memo.clear()
+                t = time.perf_counter()
+                values_cold.append(csc.judge(env.domain, env.objects, belief, goal, calls, n).value)
+                cold.append(time.perf_counter() - t)
+            scorer.reset()
+            csc._memo.clear()
+            csc.judge(env.domain, env.objects, belief, goal, calls, 0)  # the pass's prefix
+            for n in range(len(calls)):
+                csc._memo.clear()  # a warm call still decodes its own question
+                t = time.perf_counter()
+                v = csc.judge(env.domain, env.objects, belief, goal, calls, n).value
+                warm.append(time.perf_counter() - t)
+                diff = max(diff, abs(v - values_cold[n]))
+        c, w = _ms(cold), _ms(warm)
+        table.add_row(method, f"{c:.0f}", f"{w:.0f}", f"{c / w:.1f}x", f"{diff:.2g}")
+    console.print(table)
+    console.print(f"load average: {os.getloadavg()[0]:.2f} (other jobs on the cores skew these)")
+    scorer.close()
     return 0
+
+
+def scorer_threads(threads: int | None) -> int:
+    from nesyro.llm.llamacpp_scorer import _default_threads
+
+    return threads or _default_threads()
 
 
 if __name__ == "__main__":

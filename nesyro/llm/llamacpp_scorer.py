@@ -144,16 +144,21 @@ def default_model_path() -> Path:
 
 
 def _default_threads() -> int:
-    """All CPUs this process may run on (llama.cpp's default is half of them), unless
-    ``NESYRO_CSC_THREADS`` says otherwise — a sweep sets it so that its worker processes share
-    the cores instead of each running a thread per core."""
+    """Half the CPUs this process may run on, at most 4, at least 1 — unless
+    ``NESYRO_CSC_THREADS`` says otherwise (a sweep sets it so that its workers share the cores).
+
+    Why not all of them: a 270M model's decode is memory-bound and llama.cpp's threads spin at
+    barriers, so a second thread buys little alone and costs a lot when anything else runs.
+    Measured on the 2-core dev machines: with 2 threads while another job shares the cores a
+    token took 1.18 s against 0.043 s with 1 thread. On 2 cores the default is therefore 1."""
     env = os.environ.get("NESYRO_CSC_THREADS", "")
     if env.isdigit() and int(env) > 0:
         return int(env)
     try:
-        return max(1, len(os.sched_getaffinity(0)))
+        cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
+        cpus = os.cpu_count() or 1
+    return max(1, min(4, cpus // 2))
 
 
 def _common_prefix_len(a: Sequence[int], b: Sequence[int]) -> int:
@@ -201,7 +206,7 @@ class LlamaCppScorer:
         Args:
             model_path: GGUF file; ``None`` = the embedded Gemma 3 270M.
             n_ctx: context window in tokens (prefix + continuation must fit).
-            n_threads: CPU threads; ``None`` = all CPUs available to the process.
+            n_threads: CPU threads; ``None`` = :func:`_default_threads` (1 on 2 cores).
             use_extra_buffers: let llama.cpp repack weights / use AMX. Faster on
                 hardware where it works, a hard crash on VMs that advertise AMX
                 without enabling it, hence off unless asked for.
