@@ -347,6 +347,12 @@ def test_sweep_cell_lists_its_episodes_and_opens_a_trace(
 
 def test_sweep_filters(page_of: Any, sweep_file: Path, sweep_db: Path) -> None:
     page = page_of(sweep_file)
+    absent = page.locator("th[data-level=complete]").first  # no episode at Complete
+    assert not absent.is_visible()
+    page.check("#filter-all-levels")
+    assert absent.is_visible()
+    page.uncheck("#filter-all-levels")
+    assert not absent.is_visible()
     page.select_option("#filter-method", "cap")
     items = page.locator("#episode-list li.episode-item")
     assert items.count() == db_count(sweep_db, "method = ?", ("cap",))

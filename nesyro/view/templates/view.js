@@ -262,7 +262,8 @@
     var traces = null;
     var byId = {};
     data.episodes.forEach(function (e) { byId[e.id] = e; });
-    var state = { method: "", task_type: "", level: "", status: "", cell: null };
+    var state = { method: "", task_type: "", level: "", status: "", cell: null,
+      allLevels: false };
     function traceOf(id) {
       if (traces === null) traces = JSON.parse(store.textContent);  // parsed on first use
       return traces[String(id)];
@@ -277,7 +278,10 @@
           data.filters[f].map(function (v) { return h("option", { value: v, text: v }); }));
         selects[f] = sel;
         return h("label", null, f.replace("_", " ") + " ", sel);
-      }));
+      }),
+      h("label", { title: "levels no episode of this sweep ran (the paper's numbers only)" },
+        h("input", { type: "checkbox", id: "filter-all-levels", onchange: function (ev) {
+          state.allLevels = ev.target.checked; apply(); } }), " levels without episodes"));
     var tables = h("div", { id: "tables" }, data.tables.map(tableView));
     var list = h("ol", { id: "episode-list", class: "episodes" });
     var listTitle = h("h2", { id: "episode-list-title" });
@@ -313,6 +317,11 @@
             return h("tr", { class: r.source, "data-method": r.method || "", "data-task-type":
               r.task_type || "", "data-source": r.source }, r.cells.map(function (c, j) {
               if (!c.ids) return h("td", { "data-level": c.level || "", text: c.text });
+              if (!c.ids.length) {
+                return h("td", { class: "cell empty", "data-level": c.level || "",
+                  "data-count": 0, "data-ids": "" }, h("span", { class: "cell-text",
+                  text: c.text }), h("span", { class: "count", text: "n=0" }));
+              }
               var where = r.cells.slice(0, r.cells.findIndex(function (x) {
                 return x.text === r.source; })).map(function (x) { return x.text; });
               var btn = h("button", { type: "button", class: "cell-button", onclick: function () {
@@ -345,7 +354,8 @@
       });
       tables.querySelectorAll("[data-level]").forEach(function (c) {
         var lv = c.getAttribute("data-level");
-        c.hidden = !!state.level && !!lv && lv !== state.level;
+        c.hidden = !!lv && ((!!state.level && lv !== state.level) ||
+          (!state.allLevels && data.filters.level.indexOf(lv) < 0));
       });
       var pool = state.cell ? state.cell.ids.map(function (id) { return byId[id]; })
         : data.episodes;
