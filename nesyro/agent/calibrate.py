@@ -3,16 +3,25 @@
 For each skill, five groundings under varied initial conditions: seeded episodes of the scene at
 the Complete level (the knowledge a probe leaves behind), on seeds the benchmark and the
 demonstrations never use (:data:`CALIBRATION_SEED_BASE`), walked along the optimal plan of the
-documented model; at each visited state the first call of the skill whose preconditions and safety are *known* is scored
-for CSC in the full CSC prompt. Calls that are not grounded are the paper's "non-informative"
-outliers and are excluded. ε is the lower quartile of the pooled scores.
+documented model; at each visited state the first call of the skill whose preconditions and
+safety are *known* is scored for CSC through ``CommonSenseConfidence.judge`` (the entry point
+validation uses, so ε is on the scale of the method validation runs). Calls that are not grounded are the paper's "non-informative"
+outliers and are excluded.
+
+The paper sets ε to the lower quartile of the pooled scores, which by construction stalls a
+quarter of the grounded calls it was fitted on. With the contrastive CSC (whose scale is
+comparable across skills) ε is instead a split-conformal threshold (``rule="conformal"``, the
+default): the k-th smallest pooled score with k = ⌊(1 − coverage)(n + 1)⌋, so that a new
+grounded call exchangeable with the calibration ones passes with probability ≥ ``coverage``
+(0.95). The lower quartile is computed and recorded beside it (``rule="quartile"`` ships it).
 """
 
 from __future__ import annotations
 
 import json
+import math
 import statistics
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from itertools import product
@@ -38,6 +47,10 @@ class Calibration:
     model: str
     env: str
     probes_per_skill: int
+    method: str = "perplexity"
+    rule: str = "quartile"
+    coverage: float | None = None
+    lower_quartile: float | None = None
 
     def to_json(self) -> str:
         return (
@@ -45,6 +58,10 @@ class Calibration:
                 {
                     "epsilon": self.epsilon,
                     "model": self.model,
+                    "method": self.method,
+                    "rule": self.rule,
+                    "coverage": self.coverage,
+                    "lower_quartile": self.lower_quartile,
                     "env": self.env,
                     "probes_per_skill": self.probes_per_skill,
                     "scores": self.scores,
@@ -72,6 +89,8 @@ def calibrate(
     planner: FastDownward,
     probes_per_skill: int = 5,
     progress: Callable[[str], None] | None = None,
+    rule: str = "conformal",
+    coverage: float = 0.95,
 ) -> Calibration:
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
     tasks = env.tasks()
@@ -114,8 +133,28 @@ def calibrate(
     pooled = sorted(v for vs in scores.values() for v in vs)
     if len(pooled) < 4:
         raise ValueError("too few grounded skills to calibrate ε; check the scene's tasks")
-    eps = statistics.quantiles(pooled, n=4, method="inclusive")[0]
-    return Calibration(round(eps, 4), scores, csc.name, env.name, probes_per_skill)
+    quartile = statistics.quantiles(pooled, n=4, method="inclusive")[0]
+    if rule == "quartile":
+        eps = quartile
+    elif rule == "conformal":
+        eps = conformal_threshold(pooled, coverage)
+    else:
+        raise ValueError(f"unknown ε rule {rule!r}: quartile or conformal")
+    return Calibration(
+        math.floor(eps * 1e4) / 1e4, scores, csc.name, env.name, probes_per_skill,
+        getattr(csc, "method", "perplexity"), rule,
+        coverage if rule == "conformal" else None, round(quartile, 4),
+    )
+
+
+def conformal_threshold(scores: Sequence[float], coverage: float) -> float:
+    """Split-conformal lower bound: the k-th smallest score, k = ⌊(1 − coverage)(n + 1)⌋
+    (at least 1), so P(a new exchangeable score ≥ ε) ≥ coverage."""
+    if not 0.0 < coverage < 1.0:
+        raise ValueError(f"coverage must be in (0, 1), got {coverage}")
+    ordered = sorted(scores)
+    k = max(1, math.floor((1.0 - coverage) * (len(ordered) + 1)))
+    return ordered[min(k, len(ordered)) - 1]
 
 
 def shipped_epsilon(default: float) -> float:

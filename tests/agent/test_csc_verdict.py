@@ -124,3 +124,24 @@ def test_auc_is_mann_whitney() -> None:
     assert bench.auc([3, 4], [1, 2]) == 1.0
     assert bench.auc([1], [2]) == 0.0
     assert bench.auc([1, 2], [2, 1]) == 0.5
+
+
+def test_conformal_epsilon_covers_the_stated_share() -> None:
+    from nesyro.agent.calibrate import conformal_threshold
+
+    scores = [i / 100 for i in range(1, 100)]  # n = 99
+    eps = conformal_threshold(scores, 0.95)
+    assert eps == 0.05  # k = floor(0.05 * 100) = 5
+    assert sum(s >= eps for s in scores) / len(scores) >= 0.95
+    assert conformal_threshold([0.7], 0.95) == 0.7
+    with pytest.raises(ValueError):
+        conformal_threshold(scores, 1.0)
+
+
+def test_shipped_epsilon_is_the_verdicts() -> None:
+    import json
+
+    data = json.loads((ROOT / "nesyro/data/epsilon.json").read_text())
+    assert data["method"] == "verdict" and data["rule"] == "conformal"
+    pooled = sorted(v for vs in data["scores"].values() for v in vs)
+    assert sum(v >= data["epsilon"] for v in pooled) / len(pooled) >= data["coverage"]
