@@ -451,7 +451,7 @@ def calibrate_cmd(
         str | None, typer.Option(help="where to write ε (default: the package's data/epsilon.json)")
     ] = None,
 ) -> None:
-    """Set ε by the paper's procedure: lower quartile of CSC over grounded skills."""
+    """Set ε on calibration seeds: CSC of grounded skills, conformal threshold (or quartile)."""
     from nesyro.agent.build import default_csc
     from nesyro.agent.calibrate import calibrate, package_epsilon_path
     from nesyro.llm.scoring import ScorerUnavailable
@@ -481,7 +481,13 @@ def calibrate_cmd(
                 f"{max(vals):.3f}",
             )
     out.print(table)
-    out.print(f"ε = {result.epsilon} (lower quartile)")
+    if result.rule == "conformal":
+        out.print(
+            f"ε = {result.epsilon} (split-conformal, coverage {result.coverage}; the paper's "
+            f"lower quartile would be {result.lower_quartile})"
+        )
+    else:
+        out.print(f"ε = {result.epsilon} (lower quartile)")
     path = output or str(package_epsilon_path())
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(result.to_json())
