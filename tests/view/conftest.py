@@ -15,6 +15,7 @@ import pytest
 
 from nesyro.agent.build import make_agent
 from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
 from nesyro.llm.offline_writer import OfflineWriter
 from nesyro.llm.scoring import TokenScores
@@ -54,8 +55,11 @@ def view_planner() -> FastDownward:
 def probe_trace(view_planner: FastDownward) -> dict[str, Any]:
     """NeSyRo on the long-horizon die task at High: a probe (is it really a die?) and a
     refinement after it, with CSC values on every validated skill."""
-    csc = CommonSenseConfidence(HashScorer())
-    agent = make_agent("nesyro", writer=OfflineWriter(view_planner), planner=view_planner, csc=csc)
+    # a stand-in scorer (the page is under test, not the model), scored as perplexity so its
+    # values land in [0.3, 0.9]; ε below that keeps the episode's decisions LC's
+    csc = CommonSenseConfidence(HashScorer(), method="perplexity")
+    agent = make_agent("nesyro", writer=OfflineWriter(view_planner), planner=view_planner, csc=csc,
+                       config=NeSyRoConfig(epsilon=0.2))
     trace = agent.run(make("tabletop", sensing_noise=False), "longhorizon-die", "high", 0)
     data = json.loads(trace.dumps())
     assert data["root"]["probes"] and data["root"]["refinements"], "fixture lost its probe"
