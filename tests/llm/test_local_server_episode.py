@@ -180,7 +180,10 @@ def test_scorer_and_feedback_through_the_local_server(server: LocalServer) -> No
     validations = [v for n in trace.root.walk() for v in n.validations]
     scored = [v for v in validations if v.lc != 0]  # CSC is skipped where LC is 0
     assert scored and all(v.csc is not None and 0 < v.csc <= 1 for v in scored)
-    assert trace.costs.csc_calls == scorer.calls == len(scored)
+    # every scored validation is counted; over HTTP the verdict asks for its two answers
+    # (" true", " false") one request each, and a call judged again is answered from the memo
+    assert trace.costs.csc_calls == len(scored)
+    assert 0 < scorer.calls <= 2 * len(scored)
 
     env = make("tabletop")
     obs, instruction, _ = env.reset(0, {"task": "interaction-one", "level": "high"})
