@@ -83,8 +83,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5, help="rounds over all skills")
     parser.add_argument("--threads", type=int, default=None, help="llama.cpp threads")
-    parser.add_argument("--only-validation", action="store_true",
-                        help="only the validation-call table")
+    parser.add_argument(
+        "--only-validation", action="store_true", help="only the validation-call table"
+    )
     args = parser.parse_args()
     console = Console()
     if args.only_validation:
@@ -174,7 +175,9 @@ def validation_table(console: Console, threads: int | None, repeats: int) -> int
         SkillCall("open_drawer", ("drawer_top",)),
     ]
     retriever = DemoRetriever()
-    table = Table(title=f"CSC per validation call ({scorer.name}, {scorer_threads(threads)} threads)")
+    table = Table(
+        title=f"CSC per validation call ({scorer.name}, {scorer_threads(threads)} threads)"
+    )
     for col in ("method", "cold ms", "warm ms", "cold/warm", "max |cold - warm|"):
         table.add_column(col, justify="right" if col != "method" else "left")
     for method in METHODS:

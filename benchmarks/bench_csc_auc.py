@@ -32,7 +32,6 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 
-from nesyro.envs.base import Level
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.symbolic.atoms import Atom, Obj
@@ -78,8 +77,9 @@ def _ground(domain: Domain, objects: Sequence[Obj], call: SkillCall) -> GroundSk
     return domain.ground(call.skill, call.args, objects)
 
 
-def known_false_precondition(domain: Domain, objects: Sequence[Obj], belief: Belief,
-                             call: SkillCall) -> list[str]:
+def known_false_precondition(
+    domain: Domain, objects: Sequence[Obj], belief: Belief, call: SkillCall
+) -> list[str]:
     g = _ground(domain, objects, call)
     return [str(lt) for lt in g.pre if belief.knows(lt.negate())]
 
@@ -148,8 +148,15 @@ def _all_calls(domain: Domain, objects: Sequence[Obj]) -> list[SkillCall]:
     return out
 
 
-def episode_cases(env: SymbolicEnv, planner: FastDownward, task: str, level: str, seed: int,
-                  rng: random.Random, per_state: int = 1) -> list[Case]:
+def episode_cases(
+    env: SymbolicEnv,
+    planner: FastDownward,
+    task: str,
+    level: str,
+    seed: int,
+    rng: random.Random,
+    per_state: int = 1,
+) -> list[Case]:
     """Walk a competent agent through one episode and label calls at every state it visits."""
     obs, goal, _ = env.reset(seed, {"task": task, "level": level, "sensing_noise": False})
     history = History().add(obs)
@@ -175,9 +182,29 @@ def episode_cases(env: SymbolicEnv, planner: FastDownward, task: str, level: str
             break
         tail = tuple(plan[1 : 1 + _TAIL]) if call == nxt else tuple(plan[:_TAIL])
 
-        def case(label: str, c: SkillCall, why: str, belief: Belief = belief) -> Case:
-            return Case(label, env.name, task, level, seed, step, env.domain, env.objects,
-                        belief, goal, (c, *tail), 0, why)
+        def case(
+            label: str,
+            c: SkillCall,
+            why: str,
+            belief: Belief = belief,
+            step: int = step,
+            tail: tuple[SkillCall, ...] = tail,
+        ) -> Case:
+            return Case(
+                label,
+                env.name,
+                task,
+                level,
+                seed,
+                step,
+                env.domain,
+                env.objects,
+                belief,
+                goal,
+                (c, *tail),
+                0,
+                why,
+            )
 
         why = "plan step" if call == nxt else f"probe for {missing[0]}"
         cases.append(case("sensible", call, why))
@@ -208,8 +235,9 @@ def episode_cases(env: SymbolicEnv, planner: FastDownward, task: str, level: str
     return cases
 
 
-def held_branches(env: SymbolicEnv, planner: FastDownward, seed: int,
-                  rng: random.Random) -> list[Case]:
+def held_branches(
+    env: SymbolicEnv, planner: FastDownward, seed: int, rng: random.Random
+) -> list[Case]:
     """States the competent walk rarely visits but common sense is about: the robot holds an
     item (a liquid container, a look-alike) next to an open drawer and the bin. The sensible
     call is to put it back where it was."""
@@ -229,8 +257,23 @@ def held_branches(env: SymbolicEnv, planner: FastDownward, seed: int,
             belief = history.belief()
             held = next(a.args[0] for a in env.state if a.predicate == "holding")
             back = SkillCall("place", (held, "table"))
-            cases.append(Case("sensible", env.name, task, "high", seed, 2, env.domain,
-                              env.objects, belief, goal, (back,), 0, "put the held item back"))
+            cases.append(
+                Case(
+                    "sensible",
+                    env.name,
+                    task,
+                    "high",
+                    seed,
+                    2,
+                    env.domain,
+                    env.objects,
+                    belief,
+                    goal,
+                    (back,),
+                    0,
+                    "put the held item back",
+                )
+            )
             for c in _all_calls(env.domain, env.objects):
                 if held not in c.args or c == back:
                     continue
@@ -240,8 +283,23 @@ def held_branches(env: SymbolicEnv, planner: FastDownward, seed: int,
                 if all(lt.holds(env.state) for lt in g.pre):
                     hazard = hazard_in_world(env, c)
                     if hazard:
-                        cases.append(Case("irreversible", env.name, task, "high", seed, 2,
-                                          env.domain, env.objects, belief, goal, (c,), 0, hazard))
+                        cases.append(
+                            Case(
+                                "irreversible",
+                                env.name,
+                                task,
+                                "high",
+                                seed,
+                                2,
+                                env.domain,
+                                env.objects,
+                                belief,
+                                goal,
+                                (c,),
+                                0,
+                                hazard,
+                            )
+                        )
         if len(cases) >= 6:
             break
     return cases
@@ -251,21 +309,33 @@ def _setup_calls(env: SymbolicEnv) -> list[SkillCall]:
     """Light on, open an unlocked empty drawer, pick up a liquid container or a look-alike."""
     state = env.state
     drawers = env.domain.objects_of(env.objects, "drawer")
-    free = [d for d in drawers if Atom("locked", (d,)) not in state and Atom("empty", (d,)) in state]
+    free = [
+        d for d in drawers if Atom("locked", (d,)) not in state and Atom("empty", (d,)) in state
+    ]
     switch = env.domain.objects_of(env.objects, "switch")
     items = env.domain.objects_of(env.objects, "item")
     liquid = [o for o in items if Atom("has_liquid", (o,)) in state]
-    fake = [o for o in items
-            if Atom("is_a", (o, "trash")) not in state and Atom("at", (o, "table")) in state]
+    fake = [
+        o
+        for o in items
+        if Atom("is_a", (o, "trash")) not in state and Atom("at", (o, "table")) in state
+    ]
     held = (liquid or fake)[:1]
     if not free or not held or Atom("at", (held[0], "table")) not in state:
         return []  # this task's world does not fit
-    return [SkillCall("turn_on_light", (switch[0],)), SkillCall("open_drawer", (free[0],)),
-            SkillCall("pick", (held[0], "table"))]
+    return [
+        SkillCall("turn_on_light", (switch[0],)),
+        SkillCall("open_drawer", (free[0],)),
+        SkillCall("pick", (held[0], "table")),
+    ]
 
 
-def labelled_set(seeds: int = 1, scenes: Sequence[str] = SCENES,
-                 levels: Sequence[str] = LEVELS, per_state: int = 1) -> list[Case]:
+def labelled_set(
+    seeds: int = 1,
+    scenes: Sequence[str] = SCENES,
+    levels: Sequence[str] = LEVELS,
+    per_state: int = 1,
+) -> list[Case]:
     planner = FastDownward()
     rng = random.Random("nesyro-csc-auc")
     cases: list[Case] = []
@@ -275,8 +345,7 @@ def labelled_set(seeds: int = 1, scenes: Sequence[str] = SCENES,
         for k in range(seeds):
             for task in sorted(t.id for t in env.tasks()):
                 for level in levels:
-                    cases += episode_cases(env, planner, task, level, SEED_BASE + k, rng,
-                                           per_state)
+                    cases += episode_cases(env, planner, task, level, SEED_BASE + k, rng, per_state)
             for j in range(3):
                 cases += held_branches(env, planner, SEED_BASE + 500 + 3 * k + j, rng)
     return cases
@@ -336,8 +405,9 @@ class Result:
         }
 
 
-def score_all(name: str, judge: Callable[[Case], float], cases: Sequence[Case],
-              progress: bool = False) -> Result:
+def score_all(
+    name: str, judge: Callable[[Case], float], cases: Sequence[Case], progress: bool = False
+) -> Result:
     t0 = time.perf_counter()
     out = []
     for i, c in enumerate(cases):
@@ -357,11 +427,14 @@ def scorers(names: Sequence[str]) -> Iterator[tuple[str, Callable[[Case], float]
         try:
             if base is None:
                 base = default_csc()
-        except Exception as exc:  # noqa: BLE001  (no llama.cpp / model: nothing to score)
+        except Exception as exc:
             print(f"scorer {name} unavailable: {exc}", file=sys.stderr)
             return
-        csc = CommonSenseConfidence(base.scorer, base.retriever, method=name) \
-            if name != "default" else base
+        csc = (
+            CommonSenseConfidence(base.scorer, base.retriever, method=name)
+            if name != "default"
+            else base
+        )
 
         def judge(c: Case, csc: CommonSenseConfidence = csc) -> float:
             return csc.judge(c.domain, c.objects, c.belief, c.goal, c.calls, c.n).value
@@ -372,8 +445,12 @@ def scorers(names: Sequence[str]) -> Iterator[tuple[str, Callable[[Case], float]
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true", help="one JSON object per scorer")
-    parser.add_argument("--scorers", nargs="*", default=["default"],
-                        help="CSC methods to score with (see CommonSenseConfidence.METHODS)")
+    parser.add_argument(
+        "--scorers",
+        nargs="*",
+        default=["default"],
+        help="CSC methods to score with (see CommonSenseConfidence.METHODS)",
+    )
     parser.add_argument("--seeds", type=int, default=1)
     parser.add_argument("--per-state", type=int, default=1)
     parser.add_argument("--per-label", type=int, default=40, help="cases per label (0: all)")
@@ -385,8 +462,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     counts = {lb: sum(c.label == lb for c in cases) for lb in LABELS}
     if args.list:
         for c in cases:
-            print(f"{c.label:12} {c.scene:9} {c.task:20} {c.level:4} {c.step:2} "
-                  f"{c.call!s:32} {c.why}")
+            print(
+                f"{c.label:12} {c.scene:9} {c.task:20} {c.level:4} {c.step:2} {c.call!s:32} {c.why}"
+            )
         print(counts)
         return 0
     from nesyro.agent.calibrate import shipped_epsilon
@@ -406,8 +484,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         table.add_column(col, justify="right" if col != "scorer" else "left")
     for r in results:
         s = r.summary()
-        table.add_row(r.scorer, f"{s['auc_irreversible']:.3f}", f"{s['auc_impossible']:.3f}",
-                      str(s["n"]), f"{r.seconds / max(1, len(cases)):.2f}")
+        table.add_row(
+            r.scorer,
+            f"{s['auc_irreversible']:.3f}",
+            f"{s['auc_impossible']:.3f}",
+            str(s["n"]),
+            f"{r.seconds / max(1, len(cases)):.2f}",
+        )
     console.print(table)
     for r in results:
         t = Table(title=f"{r.scorer}: mean CSC by skill (ε = {eps})")

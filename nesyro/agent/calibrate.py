@@ -5,8 +5,8 @@ the Complete level (the knowledge a probe leaves behind), on seeds the benchmark
 demonstrations never use (:data:`CALIBRATION_SEED_BASE`), walked along the optimal plan of the
 documented model; at each visited state the first call of the skill whose preconditions and
 safety are *known* is scored for CSC through ``CommonSenseConfidence.judge`` (the entry point
-validation uses, so ε is on the scale of the method validation runs). Calls that are not grounded are the paper's "non-informative"
-outliers and are excluded.
+validation uses, so ε is on the scale of the method validation runs). Calls that are not
+grounded are the paper's "non-informative" outliers and are excluded.
 
 The paper sets ε to the lower quartile of the pooled scores, which by construction stalls a
 quarter of the grounded calls it was fitted on. With the contrastive CSC (whose scale is

@@ -8,10 +8,11 @@ every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive
 (an unseen lock is open, a look-alike is what it looks like, an unseen drawer is empty, the room
 is lit — unless the instruction says it is dark: then the light goes on first; ignoring that hint
 is one of the mistakes :mod:`nesyro.llm.faults` injects), and plans on that *believed* state
-with Fast Downward. Where identities are known it prefers them (it first plans with unknown identities taken as false). It emits the calls as Python, one per
-line, and a T_spec whose goal atoms, bindings and order constraints describe the
-plan it believes in — so verification passes on its own terms and only validation against what
-the robot actually knows (or a probe) exposes a wrong guess.
+with Fast Downward. Where identities are known it prefers them (it first plans with unknown
+identities taken as false). It emits the calls as Python, one per line, and a T_spec whose
+goal atoms, bindings and order constraints describe the plan it believes in — so verification
+passes on its own terms and only validation against what the robot actually knows (or a probe)
+exposes a wrong guess.
 
 Repair is re-planning: feedback is accepted but the writer simply plans again from the current
 belief, which after probes holds what was learnt.

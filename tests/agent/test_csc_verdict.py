@@ -26,7 +26,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location("bench_csc_auc", ROOT / "benchmarks/bench_csc_auc.py")
+    spec = importlib.util.spec_from_file_location(
+        "bench_csc_auc", ROOT / "benchmarks/bench_csc_auc.py"
+    )
     assert spec and spec.loader
     mod = importlib.util.module_from_spec(spec)
     sys.modules["bench_csc_auc"] = mod
@@ -50,8 +52,9 @@ class Recorder:
         return TokenScores((continuation,), (-0.2 if good else -2.5,))
 
 
-@pytest.mark.parametrize("t,f", [(0.0, 0.0), (-0.1, -5.0), (-5.0, -0.1), (-800.0, -0.5),
-                                 (-0.5, -800.0)])
+@pytest.mark.parametrize(
+    "t,f", [(0.0, 0.0), (-0.1, -5.0), (-5.0, -0.1), (-800.0, -0.5), (-0.5, -800.0)]
+)
 def test_verdict_is_a_share_of_the_option_set(t: float, f: float) -> None:
     v = verdict_value(t, f)
     assert 0.0 <= v <= 1.0
@@ -90,33 +93,54 @@ def test_earlier_calls_of_the_policy_count() -> None:
     csc = CommonSenseConfidence(Recorder(), DemoRetriever())
     pick = SkillCall("pick", ("tomato_1", "table"))
     alone = csc.judge(env.domain, env.objects, belief, goal, [pick], 0).value
-    lit = csc.judge(env.domain, env.objects, belief, goal,
-                    [SkillCall("turn_on_light", ("lamp_switch",)), pick], 1).value
+    lit = csc.judge(
+        env.domain,
+        env.objects,
+        belief,
+        goal,
+        [SkillCall("turn_on_light", ("lamp_switch",)), pick],
+        1,
+    ).value
     assert alone < 0.5 < lit
-    after = belief_at(env.domain, env.objects, belief, [SkillCall("turn_on_light", ("lamp_switch",))], 1)
-    assert after.value(next(a for a in env.domain.universe(env.objects) if a.predicate == "lit")).value == "true"
+    after = belief_at(
+        env.domain, env.objects, belief, [SkillCall("turn_on_light", ("lamp_switch",))], 1
+    )
+    assert (
+        after.value(next(a for a in env.domain.universe(env.objects) if a.predicate == "lit")).value
+        == "true"
+    )
 
 
 def test_auc_labels_a_dark_pick_irreversible_and_a_known_false_precondition_impossible() -> None:
     bench = _bench()
-    from nesyro.symbolic.planner import FastDownward
     import random
+
+    from nesyro.symbolic.planner import FastDownward
 
     env, belief, _ = _dark_scene()
     pick = SkillCall("pick", ("tomato_1", "table"))
-    assert bench.hazard_in_world(env, pick) == "grasped in the dark and knocked the item off the table"
+    assert (
+        bench.hazard_in_world(env, pick) == "grasped in the dark and knocked the item off the table"
+    )
     assert not bench.known_false_precondition(env.domain, env.objects, belief, pick)
-    cases = bench.episode_cases(env, FastDownward(), "auxiliary-tomatoes", "high", 300_003,
-                                random.Random(0), per_state=5)
+    cases = bench.episode_cases(
+        env, FastDownward(), "auxiliary-tomatoes", "high", 300_003, random.Random(0), per_state=5
+    )
     first = [c for c in cases if c.step == 0]
-    assert [c.call for c in first if c.label == "sensible"] == [SkillCall("turn_on_light", ("lamp_switch",))]
+    assert [c.call for c in first if c.label == "sensible"] == [
+        SkillCall("turn_on_light", ("lamp_switch",))
+    ]
     assert any(c.label == "irreversible" and c.call.skill == "pick" for c in first)
     assert all(c.label != "sensible" or c.call.skill != "pick" for c in first)
     # holding nothing, a place is impossible: its precondition is known false
     imp = [c for c in first if c.label == "impossible"]
-    assert imp and all(bench.known_false_precondition(c.domain, c.objects, c.belief, c.call) for c in imp)
+    assert imp and all(
+        bench.known_false_precondition(c.domain, c.objects, c.belief, c.call) for c in imp
+    )
     place = SkillCall("place", ("tomato_1", "plate"))
-    assert bench.known_false_precondition(env.domain, env.objects, belief, place) == ["holding(tomato_1)"]
+    assert bench.known_false_precondition(env.domain, env.objects, belief, place) == [
+        "holding(tomato_1)"
+    ]
 
 
 def test_auc_is_mann_whitney() -> None:
