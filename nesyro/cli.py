@@ -17,6 +17,7 @@ from rich.table import Table
 from nesyro.envs.base import TASK_TYPES, Level
 from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make, names
+from nesyro.llm.profiles import FAULTS_HELP
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward, PlannerUnavailable
@@ -212,10 +213,7 @@ def run_cmd(
     epsilon: Annotated[float | None, typer.Option(help="NeSyConf threshold ε")] = None,
     faults: Annotated[
         str,
-        typer.Option(
-            help="writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the "
-            "paper) or a rate in [0, 1] (the original five fault kinds on first writes)"
-        ),
+        typer.Option(help=FAULTS_HELP),
     ] = "llm",
     noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
     lc: Annotated[

@@ -270,20 +270,10 @@ class NeSyRo:
                     )
                     return node
                 run.refined.add(key)
-                node.refinements.append(n)
-                self._emit("refine", {"node": node, "n": n})
-                verified = self.verification(
-                    run,
-                    node,
-                    goal,
-                    hint,
-                    probe=probe,
-                    frozen=tuple(calls[:n]),
-                    feedback=(
-                        f"{val.feedback}; nothing observable would settle it: write call {n} "
-                        "differently (another object, another order, or a step before it)"
-                    ),
-                    previous=code,
+                verified = self._refine(
+                    run, node, goal, hint, probe, calls, n, code,
+                    f"{val.feedback}; nothing observable would settle it: write call {n} "
+                    "differently (another object, another order, or a step before it)",
                 )
                 if verified is None:
                     node.status = "verification_failed"
@@ -321,19 +311,7 @@ class NeSyRo:
                 return node
             self._execute(run, child, probe=True)
             self._emit_observed(run, child, probe_goal)
-            # Policy code refinement: regenerate from n with calls[:n] frozen.
-            node.refinements.append(n)
-            self._emit("refine", {"node": node, "n": n})
-            verified = self.verification(
-                run,
-                node,
-                goal,
-                hint,
-                probe=probe,
-                frozen=tuple(calls[:n]),
-                feedback=val.feedback,
-                previous=code,
-            )
+            verified = self._refine(run, node, goal, hint, probe, calls, n, code, val.feedback)
             if verified is None:
                 node.status = "verification_failed"
                 return node
@@ -342,6 +320,26 @@ class NeSyRo:
         node.status, node.code, node.calls = "grounded", code, [str(c) for c in calls]
         self._emit("grounded", {"node": node})
         return node
+
+    def _refine(
+        self,
+        run: _Run,
+        node: PolicyNode,
+        goal: str,
+        hint: tuple[GoalItem, ...] | None,
+        probe: bool,
+        calls: Sequence[SkillCall],
+        n: int,
+        code: str,
+        feedback: str,
+    ) -> tuple[TaskSpec, list[SkillCall], str] | None:
+        """Policy code refinement: regenerate from n with calls[:n] frozen, guided by feedback."""
+        node.refinements.append(n)
+        self._emit("refine", {"node": node, "n": n})
+        return self.verification(
+            run, node, goal, hint, probe=probe, frozen=tuple(calls[:n]), feedback=feedback,
+            previous=code,
+        )
 
     # -- Neuro_symbolic_Verification -------------------------------------------------------
     def verification(

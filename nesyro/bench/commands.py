@@ -12,6 +12,7 @@ import typer
 from rich.console import Console
 
 from nesyro.bench.runner import EXECUTORS, SweepError
+from nesyro.llm.profiles import FAULTS_HELP
 
 stdout = Console()
 err = Console(stderr=True, soft_wrap=True)
@@ -52,10 +53,7 @@ def bench_cmd(
     ] = "embedded",
     faults: Annotated[
         str,
-        typer.Option(
-            help="writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the "
-            "paper) or a rate in [0, 1] (the original five fault kinds on first writes)"
-        ),
+        typer.Option(help=FAULTS_HELP),
     ] = "llm",
     tasks: Annotated[
         str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")

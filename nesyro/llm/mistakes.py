@@ -32,6 +32,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from nesyro.llm.instruction_grammar import InstructionError, lexicon_for, parse_instruction
+from nesyro.llm.profiles import PER_CALL
 from nesyro.llm.writer import WriteRequest
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
@@ -63,14 +64,7 @@ READING_KINDS = (
     "overlooked_fact",
     "hint_ignored",
 )
-CODE_KINDS = (
-    "unknown_object",
-    "wrong_argument",
-    "missing_step",
-    "swapped_steps",
-    "syntax_error",
-    "hallucinated_skill",
-)
+CODE_KINDS = PER_CALL  # mistakes in one call's code (the profile's per-call kinds)
 SPEC_KINDS = ("spec_count", "spec_category", "spec_missing_atom", "spec_extra_atom")
 
 

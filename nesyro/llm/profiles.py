@@ -36,6 +36,12 @@ __all__ = [
     "parse_faults",
 ]
 
+#: The ``--faults`` help text, shared by ``nesyro run`` and ``nesyro bench``.
+FAULTS_HELP = (
+    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper) or a "
+    "rate in [0, 1] (the original five fault kinds on first writes)"
+)
+
 PER_CALL: tuple[str, ...] = (
     "unknown_object",
     "wrong_argument",
