@@ -139,16 +139,25 @@ def relevant_atoms(
     g = domain.ground(call.skill, call.args, objects)
     atoms = {lt.atom for lt in (*g.pre, *g.safety)}
     atoms |= {it.atom for it in goal if isinstance(it, GLit)}
-    ahead = belief.assume(g.effects)
-    for later in rest:
+    atoms |= set(unknown_ahead(domain, objects, belief.assume(g.effects), rest))
+    return tuple(sorted(a for a in atoms if belief.value(a) is Truth.UNKNOWN))
+
+
+def unknown_ahead(
+    domain: Domain, objects: Sequence[Obj], belief: Belief, rest: Sequence[SkillCall]
+) -> tuple[Atom, ...]:
+    """Unknown atoms the later calls need (preconditions and safety), each judged in the belief
+    the calls before it leave; stops at the first call that does not ground."""
+    unknown: set[Atom] = set()
+    for call in rest:
         try:
-            lg = domain.ground(later.skill, later.args, objects)
+            g = domain.ground(call.skill, call.args, objects)
         except DomainError:
             break
-        atoms |= {lt.atom for lt in (*lg.pre, *lg.safety)
-                  if ahead.value(lt.atom) is Truth.UNKNOWN}
-        ahead = ahead.assume(lg.effects)
-    return tuple(sorted(a for a in atoms if belief.value(a) is Truth.UNKNOWN))
+        unknown |= {lt.atom for lt in (*g.pre, *g.safety)
+                    if belief.value(lt.atom) is Truth.UNKNOWN}
+        belief = belief.assume(g.effects)
+    return tuple(sorted(unknown))
 
 
 def _hypotheses(

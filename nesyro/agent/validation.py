@@ -34,7 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-from nesyro.agent.lc_probabilistic import LCCache, describe, probabilistic_lc
+from nesyro.agent.lc_probabilistic import LCCache, describe, probabilistic_lc, unknown_ahead
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
@@ -201,7 +201,7 @@ def _binary_lc(
     if isinstance(res, PlanFound):
         return LCResult(1, "grounded", planner_calls=1, seconds=secs)
     if isinstance(res, Unsolvable):
-        ahead = _unknown_ahead(domain, objects, after, rest)
+        ahead = unknown_ahead(domain, objects, after, rest)
         why = f"; the rest of the policy needs to know {', '.join(map(str, ahead))}" if ahead \
             else ""
         return LCResult(
@@ -217,20 +217,6 @@ def _binary_lc(
     return LCResult(
         None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=1, seconds=secs
     )
-
-
-def _unknown_ahead(domain: Domain, objects: Sequence[Obj], belief: Belief,
-                   rest: Sequence[SkillCall]) -> tuple[Atom, ...]:
-    unknown: set[Atom] = set()
-    for call in rest:
-        try:
-            g = domain.ground(call.skill, call.args, objects)
-        except DomainError:
-            break
-        unknown |= {lt.atom for lt in (*g.pre, *g.safety)
-                    if belief.value(lt.atom) is Truth.UNKNOWN}
-        belief = belief.assume(g.effects)
-    return tuple(sorted(unknown))
 
 
 def spec_goal(spec: TaskSpec) -> tuple[GoalItem, ...]:
