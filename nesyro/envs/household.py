@@ -10,7 +10,15 @@ from __future__ import annotations
 
 from nesyro.envs.world import SensingNoise, UndocumentedHazard
 from nesyro.symbolic.atoms import Lit, Obj, lit
-from nesyro.symbolic.domain import Domain, GivenPrior, Hazard, Predicate, Skill, TypeDef
+from nesyro.symbolic.domain import (
+    Conventions,
+    Domain,
+    GivenPrior,
+    Hazard,
+    Predicate,
+    Skill,
+    TypeDef,
+)
 
 
 def L(*texts: str) -> tuple[Lit, ...]:
@@ -209,11 +217,12 @@ DOMAIN = Domain(
     SKILLS,
     constants=tuple(Obj(c, "category") for c in CATEGORIES),
     doc="Tabletop manipulation with hidden identities, locks, drawer contents and darkness.",
+    conventions=Conventions(identity="is_a", appearance="looks_like", category_type="category"),
 )
 
 
-# -- the words of the domain (read by nesyro.llm.instruction_grammar) ------------------------
-from nesyro.llm.instruction_grammar import Lexicon  # noqa: E402  (data block appended last)
+# -- the words of the domain (read by nesyro.offline.grammar) ------------------------
+from nesyro.offline.grammar import Lexicon  # noqa: E402  (data block appended last)
 
 LEXICON = Lexicon(
     verbs={

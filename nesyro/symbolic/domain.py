@@ -179,6 +179,20 @@ class StepOutcome:
 
 
 @dataclass(frozen=True)
+class Conventions:
+    """Which of a domain's own names play the roles nesyro's generic code reasons about.
+
+    Generic layers (goals, specs, verification, validation, essential observations, the
+    offline writer) never assume a predicate or type name; a domain that has no notion of
+    identity or appearance leaves the role ``None`` and the features built on it stay off.
+    """
+
+    identity: str | None = None  # binary predicate (thing, category): what a thing really is
+    appearance: str | None = None  # binary predicate (thing, category): what it looks like
+    category_type: str | None = None  # the type whose constants are the categories
+
+
+@dataclass(frozen=True)
 class Domain:
     name: str
     types: tuple[TypeDef, ...]
@@ -186,6 +200,7 @@ class Domain:
     skills: tuple[Skill, ...]
     constants: tuple[Obj, ...] = ()
     doc: str = ""
+    conventions: Conventions = Conventions()
 
     def __post_init__(self) -> None:
         self._validate()
@@ -332,6 +347,42 @@ class Domain:
                             )
             if s.probe_safe and s.hazards:
                 raise DomainError(f"skill {s.name!r} has hazards and cannot be probe-safe")
+        self._validate_conventions(preds, seen)
+
+    def _validate_conventions(self, preds: Mapping[str, Predicate], types: set[str]) -> None:
+        conv = self.conventions
+        cat = conv.category_type
+        if cat is not None and (cat not in types or cat == "object"):
+            raise DomainError(
+                f"conventions: category_type {cat!r} is not a declared type; types are: "
+                f"{', '.join(self.type_names)}"
+            )
+        for role in ("identity", "appearance"):
+            name = getattr(conv, role)
+            if name is None:
+                continue
+            pred = preds.get(name)
+            if pred is None:
+                raise DomainError(
+                    f"conventions: {role} predicate {name!r} is not declared; predicates are: "
+                    f"{', '.join(preds)}"
+                )
+            if pred.arity != 2:
+                raise DomainError(
+                    f"conventions: {role} predicate {name!r} takes {pred.arity} arguments, "
+                    "a (thing, category) pair needs 2"
+                )
+            if cat is None:
+                raise DomainError(
+                    f"conventions: {role} predicate {name!r} needs a category_type"
+                )
+            if not self._subtype(pred.params[1][1], cat) and not self._subtype(
+                cat, pred.params[1][1]
+            ):
+                raise DomainError(
+                    f"conventions: {role} predicate {name!r} takes a {pred.params[1][1]} as its "
+                    f"category, not a {cat}"
+                )
 
     def _subtype(self, t: str, of: str) -> bool:
         parents = {x.name: x.parent for x in self.types}
@@ -355,9 +406,10 @@ class Domain:
         for arg, (var, typ) in zip(args, skill.params, strict=True):
             obj = objs.get(arg)
             if obj is None:
+                cat = self.conventions.category_type
                 raise DomainError(
                     f"{skill_name}: unknown object {arg!r}; objects are: "
-                    f"{', '.join(sorted(o for o in objs if objs[o].type != 'category'))}"
+                    f"{', '.join(sorted(o for o in objs if objs[o].type != cat))}"
                 )
             if not self.is_a_type(obj.type, typ):
                 raise DomainError(
