@@ -83,7 +83,7 @@ def fill(db: Path, episodes: int) -> tuple[int, int]:
 def probe_trace(use_csc: bool) -> dict[str, Any]:
     from nesyro.agent.build import default_csc, make_agent
     from nesyro.envs.registry import make
-    from nesyro.llm.offline_writer import OfflineWriter
+    from nesyro.offline.writer import OfflineWriter
     from nesyro.symbolic.planner import FastDownward
 
     fd = FastDownward()

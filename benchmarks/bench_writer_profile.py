@@ -1,6 +1,6 @@
 """CaP at Complete with a writer mistake profile, ours beside the paper's (Table 2, last column).
 
-The ``llm`` profile (:mod:`nesyro.llm.profiles`) is calibrated so that Code as Policies at the
+The ``llm`` profile (:mod:`nesyro.offline.profiles`) is calibrated so that Code as Policies at the
 Complete level of the tabletop matches the paper's CaP at Complete per task type. This script
 reproduces that: it runs CaP (no CSC model needed) on every tabletop task at Complete over the
 calibration seeds (1000..1039 by default, never used by the benchmark) and the benchmark seeds
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from nesyro.envs.base import TASK_TYPES
-    from nesyro.llm.profiles import parse_faults
+    from nesyro.offline.profiles import parse_faults
 
     try:
         parse_faults(args.profile)

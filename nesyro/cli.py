@@ -17,7 +17,7 @@ from rich.table import Table
 from nesyro.envs.base import TASK_TYPES, Level
 from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make, names
-from nesyro.llm.profiles import FAULTS_HELP
+from nesyro.offline.profiles import FAULTS_HELP
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward, PlannerUnavailable
@@ -281,7 +281,7 @@ def run_cmd(
     from nesyro.llm.cassette import CassetteMiss
     from nesyro.llm.pricing import usage_by_role
     from nesyro.llm.scoring import ScorerUnavailable
-    from nesyro.llm.writer import WriterError
+    from nesyro.policy.writer import WriterError
 
     if method not in METHODS:
         _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")

@@ -34,7 +34,7 @@ from nesyro.agent.pipeline import (
 )
 from nesyro.agent.trace import EpisodeTrace, PolicyNode, VerificationRound
 from nesyro.envs.base import Environment, Level
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
@@ -205,7 +205,7 @@ class CodeSift(_Baseline):
     method = "codesift"
 
     def episode(self, run: _Run, node: PolicyNode) -> None:
-        from nesyro.llm.instruction_grammar import InstructionError, parse_instruction
+        from nesyro.offline.grammar import InstructionError, parse_instruction
 
         domain = run.env.domain
         names = [o.name for o in (*domain.constants, *run.objects)]

@@ -8,8 +8,8 @@ from nesyro.agent.baselines import AutoGen, CodeAsPolicies, CodeSift, LLMPlanner
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.pipeline import Event, NeSyRo, NeSyRoConfig
 from nesyro.llm.feedback import CSCFeedback
-from nesyro.llm.profiles import FaultProfile
-from nesyro.llm.writer import CodeWriter
+from nesyro.policy.writer import CodeWriter
+from nesyro.offline.profiles import FaultProfile
 from nesyro.symbolic.planner import FastDownward
 
 METHODS = {

@@ -12,7 +12,7 @@ import typer
 from rich.console import Console
 
 from nesyro.bench.runner import EXECUTORS, SweepError
-from nesyro.llm.profiles import FAULTS_HELP
+from nesyro.offline.profiles import FAULTS_HELP
 
 stdout = Console()
 err = Console(stderr=True, soft_wrap=True)
@@ -81,7 +81,7 @@ def bench_cmd(
     if workers is not None and workers < 1:
         _fail(f"--workers must be at least 1, got {workers}")
     try:
-        from nesyro.llm.profiles import parse_faults
+        from nesyro.offline.profiles import parse_faults
 
         parse_faults(faults)
     except ValueError as e:

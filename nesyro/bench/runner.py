@@ -275,7 +275,7 @@ def run_sweep(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
-    from nesyro.llm.profiles import parse_faults
+    from nesyro.offline.profiles import parse_faults
 
     parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
     from nesyro.agent.validation import LC_MODES

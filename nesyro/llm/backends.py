@@ -25,10 +25,10 @@ from nesyro.llm.cassette import Cassette
 from nesyro.llm.feedback import CSCFeedback, LLMFeedback, LLMProbeGoal, SymbolicFeedback
 from nesyro.llm.openai_backend import LLM, OpenAIChat, OpenAIEndpoint, OpenAIWriter, UsageLog
 from nesyro.llm.scoring import Scorer
-from nesyro.llm.writer import CodeWriter
+from nesyro.policy.writer import CodeWriter
 
 if TYPE_CHECKING:
-    from nesyro.llm.profiles import FaultProfile
+    from nesyro.offline.profiles import FaultProfile
 
 __all__ = [
     "Backends",
@@ -148,12 +148,12 @@ def make_writer(
 ) -> CodeWriter:
     """The code writer for ``spec`` (see the module). ``fault_rate``: the offline writer's
     mistakes — a rate in [0, 1] (the original five kinds on first writes), or a profile or
-    its name (``none``, ``mild``, ``llm``; see :mod:`nesyro.llm.profiles`)."""
+    its name (``none``, ``mild``, ``llm``; see :mod:`nesyro.offline.profiles`)."""
     kind, name = parse_spec(spec, model)
     if kind == "offline":
-        from nesyro.llm.faults import FaultInjector
-        from nesyro.llm.offline_writer import OfflineWriter
-        from nesyro.llm.profiles import parse_faults
+        from nesyro.offline.faults import FaultInjector
+        from nesyro.offline.profiles import parse_faults
+        from nesyro.offline.writer import OfflineWriter
         from nesyro.symbolic.planner import FastDownward
 
         writer: CodeWriter = OfflineWriter(planner if planner is not None else FastDownward())

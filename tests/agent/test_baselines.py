@@ -6,10 +6,10 @@ import pytest
 
 from nesyro.agent.baselines import pylint_errors
 from nesyro.agent.build import METHODS, make_agent
-from nesyro.envs.household import DOMAIN
+from nesyro.domains.household.domain import DOMAIN
 from nesyro.envs.registry import make
-from nesyro.llm.faults import FaultInjector
-from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.offline.faults import FaultInjector
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.planner import FastDownward
 
 

@@ -17,7 +17,7 @@ from nesyro.agent.csc import CSCResult
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.agent.validation import csc_focus, demo_checks
 from nesyro.envs.registry import make
-from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, History, Truth
 from nesyro.symbolic.calls import SkillCall

@@ -15,7 +15,7 @@ from nesyro.agent.lc_probabilistic import LCCache, atom_prior
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.agent.validation import lc_accepts, logic_confidence
 from nesyro.envs.registry import make
-from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall

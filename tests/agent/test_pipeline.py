@@ -10,11 +10,11 @@ import pytest
 
 from nesyro.agent.build import make_agent
 from nesyro.agent.pipeline import NeSyRoConfig
-from nesyro.envs import tabletop
+from nesyro.domains.household import tabletop
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import Scene, SymbolicEnv
-from nesyro.llm.faults import FaultInjector
-from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.offline.faults import FaultInjector
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.planner import FastDownward
 
@@ -172,7 +172,7 @@ class _TimedOutWriter:
     name = "timed-out"
 
     def write(self, request):
-        from nesyro.llm.writer import WriterError
+        from nesyro.policy.writer import WriterError
 
         err = WriterError("chat request to http://127.0.0.1:9/v1 timed out after 30 s")
         err.kind = "timeout"
@@ -191,7 +191,7 @@ def test_an_unreadable_instruction_is_a_failed_policy_not_an_error(fd) -> None:
         name = "refuses"
 
         def write(self, request):
-            from nesyro.llm.writer import WriterError
+            from nesyro.policy.writer import WriterError
 
             raise WriterError("cannot read the instruction")
 

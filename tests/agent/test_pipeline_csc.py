@@ -9,7 +9,7 @@ pytest.importorskip("llama_cpp")
 from nesyro.agent.build import default_csc, make_agent
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
-from nesyro.llm.offline_writer import OfflineWriter
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.planner import FastDownward
 
 pytestmark = pytest.mark.csc

@@ -24,9 +24,9 @@ from nesyro.llm.feedback import (
     parse_four_parts,
     render_feedback_prompt,
 )
-from nesyro.llm.offline_writer import OfflineWriter
 from nesyro.llm.openai_backend import Completion, Message, OpenAIWriter
-from nesyro.llm.writer import WriteRequest, WriterError
+from nesyro.policy.writer import WriteRequest, WriterError
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall

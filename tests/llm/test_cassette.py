@@ -23,8 +23,8 @@ from nesyro.llm.local_server import (
     closed_port,
     error_reply,
 )
-from nesyro.llm.offline_writer import OfflineWriter
-from nesyro.llm.writer import WriteRequest, WriteResult
+from nesyro.policy.writer import WriteRequest, WriteResult
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.planner import FastDownward
 
 TASK = ("tabletop", "interaction-one", "high", 0)

@@ -37,9 +37,9 @@ from nesyro.llm.feedback import (  # noqa: E402
     parse_four_parts,
 )
 from nesyro.llm.local_server import LocalServer, closed_port  # noqa: E402
-from nesyro.llm.offline_writer import OfflineWriter  # noqa: E402
 from nesyro.llm.openai_backend import LLMError, OpenAIChat, OpenAIWriter  # noqa: E402
 from nesyro.llm.openai_scorer import OpenAIScorer  # noqa: E402
+from nesyro.offline.writer import OfflineWriter  # noqa: E402
 from nesyro.symbolic.atoms import Atom  # noqa: E402
 from nesyro.symbolic.belief import History  # noqa: E402
 from nesyro.symbolic.calls import SkillCall  # noqa: E402

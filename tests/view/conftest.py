@@ -17,8 +17,8 @@ from nesyro.agent.build import make_agent
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
-from nesyro.llm.offline_writer import OfflineWriter
 from nesyro.llm.scoring import TokenScores
+from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.planner import FastDownward
 from nesyro.view.browser import chromium, why_unavailable
 

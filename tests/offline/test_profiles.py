@@ -14,10 +14,18 @@ import pytest
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.llm.backends import make_writer
-from nesyro.llm.faults import FaultInjector
-from nesyro.llm.offline_writer import OfflineWriter
-from nesyro.llm.profiles import LLM, MILD, NONE, PER_CALL, PER_WRITE, FaultProfile, parse_faults
-from nesyro.llm.writer import WriteRequest
+from nesyro.policy.writer import WriteRequest
+from nesyro.offline.faults import FaultInjector
+from nesyro.offline.profiles import (
+    LLM,
+    MILD,
+    NONE,
+    PER_CALL,
+    PER_WRITE,
+    FaultProfile,
+    parse_faults,
+)
+from nesyro.offline.writer import OfflineWriter
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History

@@ -5,7 +5,7 @@ of the same domain — so this is a real grammar, not a table of sentences: a to
 recursive-descent parser whose words come from three places. The *domain* supplies categories,
 types and predicates; the *scene* supplies object names (``tomato_3``, ``paper_cup``) and the
 fragments of those names ("the top drawer", "the lamp switch"); a :class:`Lexicon` — domain data,
-kept next to the domain (``nesyro.envs.household.LEXICON``) — supplies verbs, prepositions,
+kept next to the domain (``nesyro.domains.household.domain.LEXICON``) — supplies verbs, prepositions,
 nouns, adjectives and state words and says which relation each stands for.
 
 Grammar (``[x]`` optional, ``x*`` repeated, ``|`` alternatives)::
@@ -174,7 +174,7 @@ def register_lexicon(domain_name: str, lexicon: Lexicon) -> None:
 def lexicon_for(domain: Domain) -> Lexicon:
     """The registered lexicon of a domain (the household one is built in)."""
     if domain.name not in _LEXICONS and domain.name == "household":
-        from nesyro.envs.household import LEXICON
+        from nesyro.domains.household.domain import LEXICON
 
         register_lexicon("household", LEXICON)
     try:

@@ -9,9 +9,9 @@ import pytest
 
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
-from nesyro.llm.faults import ALL_FAULTS, FaultInjector
-from nesyro.llm.offline_writer import OfflineWriter, believed_state, causal_links
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriteResult
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
+from nesyro.offline.faults import ALL_FAULTS, FaultInjector
+from nesyro.offline.writer import OfflineWriter, believed_state, causal_links
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History

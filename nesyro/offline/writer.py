@@ -3,11 +3,11 @@
 Tests, CI and machines without an endpoint still need policy code, and CaP and NeSyRo must get
 the same code so that differences come from verification, validation and probes alone. So this
 writer does what a careless but competent code writer does: it reads the instruction with the
-grammar (:mod:`nesyro.llm.instruction_grammar`), takes the observation at face value and fills
+grammar (:mod:`nesyro.offline.grammar`), takes the observation at face value and fills
 every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive_completion`
 (an unseen lock is open, a look-alike is what it looks like, an unseen drawer is empty, the room
 is lit — unless the instruction says it is dark: then the light goes on first; ignoring that hint
-is one of the mistakes :mod:`nesyro.llm.faults` injects), and plans on that *believed* state
+is one of the mistakes :mod:`nesyro.offline.faults` injects), and plans on that *believed* state
 with Fast Downward. Where identities are known it prefers them (it first plans with unknown
 identities taken as false). It emits the calls as Python, one per line, and a T_spec whose
 goal atoms, bindings and order constraints describe the plan it believes in — so verification
@@ -27,13 +27,13 @@ from collections.abc import Iterable, Sequence
 from itertools import product
 from typing import Any
 
-from nesyro.llm.instruction_grammar import (
+from nesyro.policy.writer import WriteRequest, WriterError, WriteResult
+from nesyro.offline.grammar import (
     InstructionError,
     Lexicon,
     lexicon_for,
     parse_instruction,
 )
-from nesyro.llm.writer import WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall

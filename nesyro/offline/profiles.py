@@ -1,6 +1,6 @@
 """Mistake profiles: how often, and how, the fault injector makes a writer err like an LLM.
 
-A profile is frozen, typed data — a rate for every mistake kind of :mod:`nesyro.llm.mistakes`,
+A profile is frozen, typed data — a rate for every mistake kind of :mod:`nesyro.offline.mistakes`,
 per *call* (each newly written skill call errs independently, so long plans err more) or per
 *write* (one chance per answer, so a misread instruction hits a one-call plan as hard as a
 ten-call one), and how a repair round treats the mistakes it inherits (a repair edits the failed

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from nesyro.envs.household import DOMAIN, LEXICON
+from nesyro.domains.household.domain import DOMAIN, LEXICON
 from nesyro.envs.registry import make
-from nesyro.llm.instruction_grammar import (
+from nesyro.offline.grammar import (
     InstructionError,
     Lexicon,
     lexicon_for,
@@ -14,7 +14,7 @@ from nesyro.llm.instruction_grammar import (
     plural,
     tokenize,
 )
-from nesyro.llm.offline_writer import believed_state, candidates
+from nesyro.offline.writer import believed_state, candidates
 from nesyro.symbolic.atoms import GLit
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.goals import GoalItem, Know, Subgoal

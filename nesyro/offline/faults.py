@@ -8,7 +8,7 @@ modes:
   wrong order, an open parenthesis — in that fraction of *first* attempts; repair attempts pass
   the inner writer's answer through unchanged.
 * **a profile** (``FaultInjector(w, profile=LLM)``, ``--faults mild|llm``, see
-  :mod:`nesyro.llm.profiles`): every mistake kind of :mod:`nesyro.llm.mistakes` at its rate,
+  :mod:`nesyro.offline.profiles`): every mistake kind of :mod:`nesyro.offline.mistakes` at its rate,
   per call or per write, in *every* round; and a repair edits the failed answer — the mistakes
   it inherits are fixed with probability ``fix_named`` when the feedback names them and
   ``fix_unnamed`` otherwise, the rest are made again, and new ones may be added.
@@ -30,10 +30,10 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-from nesyro.llm import mistakes as mk
-from nesyro.llm.offline_writer import believed_state, causal_links
-from nesyro.llm.profiles import FaultProfile
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
+from nesyro.offline import mistakes as mk
+from nesyro.offline.profiles import FaultProfile
+from nesyro.offline.writer import believed_state, causal_links
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.goals import IDENTITY

@@ -31,9 +31,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from nesyro.llm.instruction_grammar import InstructionError, lexicon_for, parse_instruction
-from nesyro.llm.profiles import PER_CALL
-from nesyro.llm.writer import WriteRequest
+from nesyro.policy.writer import WriteRequest
+from nesyro.offline.grammar import InstructionError, lexicon_for, parse_instruction
+from nesyro.offline.profiles import PER_CALL
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall

@@ -1,0 +1,1 @@
+"""The offline writer: an LLM stand-in that calls no model (grammar, writer, mistakes)."""
