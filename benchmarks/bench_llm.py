@@ -2,7 +2,7 @@
 throughput per backend, on the embedded Gemma 3 270M.
 
 Why: the paper's claim is reliability at a bounded cost; this measures the cost side with a
-real model behind a real OpenAI-compatible endpoint (:mod:`nesyro.llm.local_server`, started
+real model behind a real OpenAI-compatible endpoint (:mod:`nesyro.llm.local`, started
 here on a loopback port and stopped by PID): LLM calls and prompt/completion tokens per episode
 for each role (writer, writer retries, CSC scoring, CSC feedback), and how fast each CSC
 backend scores a skill against the pipeline's CSC prompt (in-process llama.cpp, the same model
@@ -35,9 +35,11 @@ from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import DemoRetriever
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
+from nesyro.llm.chat import UsageLog
 from nesyro.llm.feedback import LLMFeedback, feedback_context
-from nesyro.llm.local_server import LocalServer
-from nesyro.llm.openai_backend import OpenAIChat, OpenAIWriter, UsageLog
+from nesyro.llm.llm_writer import OpenAIWriter
+from nesyro.llm.local.launch import LocalServer
+from nesyro.llm.openai_backend import OpenAIChat
 from nesyro.llm.openai_scorer import OpenAIScorer
 from nesyro.llm.scoring import Scorer, ScorerUnavailable
 from nesyro.symbolic.belief import History

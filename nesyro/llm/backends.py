@@ -22,8 +22,10 @@ from typing import TYPE_CHECKING, Any
 
 from nesyro.llm.budget import Budget, BudgetedLLM, BudgetedWriter
 from nesyro.llm.cassette import Cassette
+from nesyro.llm.chat import LLM, UsageLog
 from nesyro.llm.feedback import CSCFeedback, LLMFeedback, LLMProbeGoal, SymbolicFeedback
-from nesyro.llm.openai_backend import LLM, OpenAIChat, OpenAIEndpoint, OpenAIWriter, UsageLog
+from nesyro.llm.llm_writer import OpenAIWriter
+from nesyro.llm.openai_backend import OpenAIChat, OpenAIEndpoint
 from nesyro.llm.scoring import Scorer
 from nesyro.policy.writer import CodeWriter
 

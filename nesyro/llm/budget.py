@@ -20,8 +20,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from nesyro.llm.openai_backend import LLM, Completion, LLMError, Message
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriteResult
+from nesyro.llm.chat import LLM, Completion, LLMError, Message
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
 
 __all__ = ["Budget", "BudgetExhausted", "BudgetedLLM", "BudgetedWriter", "estimate_tokens"]
 

@@ -16,24 +16,21 @@ symbolic side found, and an answer naming none of them falls back to all of them
 from __future__ import annotations
 
 import json
-import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from importlib import resources
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
-from nesyro.llm.openai_backend import LLM, Completion
+from nesyro.llm.chat import LLM, Completion
 from nesyro.llm.prompts import render
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
-from nesyro.symbolic.spec import TaskSpec, parse_goal
+from nesyro.symbolic.spec import parse_goal
 
 __all__ = [
-    "EXTRA_PROMPTS",
     "PARTS",
     "CSCFeedback",
     "CodeSiftVerdict",
@@ -48,41 +45,10 @@ __all__ = [
     "feedback_context",
     "parse_four_parts",
     "render_feedback_prompt",
-    "render_prompt",
-    "spec_fields_text",
     "targets_in",
 ]
 
-#: Templates added beside the paper's three (``nesyro.llm.prompts.NAMES``).
-EXTRA_PROMPTS = (
-    "cot_spec",
-    "probe_goal",
-    "codesift_summary",
-    "codesift_match",
-    "autogen_critic",
-)
 PARTS = ("Problem Identification", "Justification", "Proposed Solutions", "Additional Notes")
-
-
-def render_prompt(name: str, directory: str | Path | None = None, **values: object) -> str:
-    """Render any packaged template, the paper's or an extra one, with the same strictness
-    as :func:`nesyro.llm.prompts.render` (a missing or unused field is an error);
-    ``directory`` or ``$NESYRO_PROMPTS`` may override it."""
-    override = directory or os.environ.get("NESYRO_PROMPTS")
-    if override and (Path(override) / f"{name}.txt").exists():
-        return render(name, override, **values)
-    if name not in EXTRA_PROMPTS:
-        return render(name, None, **values)
-    with resources.as_file(resources.files("nesyro.llm").joinpath("prompts")) as folder:
-        return render(name, folder, **values)
-
-
-def spec_fields_text() -> str:
-    """T_spec's fields, one line each with its meaning (for prompts that ask for a spec)."""
-    lines = []
-    for name, info in TaskSpec.model_fields.items():
-        lines.append(f"- {name}: {info.description}")
-    return "\n".join(lines)
 
 
 # -- context -------------------------------------------------------------------------------
@@ -388,7 +354,7 @@ class LLMProbeGoal:
     ) -> tuple[Atom, ...]:
         if not candidates:
             return ()
-        prompt = render_prompt(
+        prompt = render(
             "probe_goal",
             self.prompts,
             instruction=instruction,
@@ -468,9 +434,7 @@ def codesift_review(
         [
             {
                 "role": "user",
-                "content": render_prompt(
-                    "codesift_summary", code=code, available_skills=available_skills
-                ),
+                "content": render("codesift_summary", code=code, available_skills=available_skills),
             }
         ],
         max_tokens,
@@ -480,7 +444,7 @@ def codesift_review(
         [
             {
                 "role": "user",
-                "content": render_prompt(
+                "content": render(
                     "codesift_match",
                     instruction=instruction,
                     observation=observation,
@@ -535,7 +499,7 @@ def autogen_critique(
     max_tokens: int = 256,
 ) -> CriticVerdict:
     """AutoGen's critic: review the plan against the observation before it is regenerated."""
-    prompt = render_prompt(
+    prompt = render(
         "autogen_critic",
         instruction=instruction,
         observation=observation,

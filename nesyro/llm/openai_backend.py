@@ -1,24 +1,18 @@
-"""LLM code writers over OpenAI-compatible APIs (OpenAI itself, vLLM, llama.cpp, the local
-server in :mod:`nesyro.llm.local_server`), with retries, record/replay and token accounting.
+"""The OpenAI-compatible chat backend (OpenAI itself, vLLM, llama.cpp, the local server in
+:mod:`nesyro.llm.local`), with retries, record/replay and token accounting.
 
-Three layers, so that the writer, the CSC-feedback generator and the scorer share one
-transport and one set of failure rules:
+Two layers, so that the code writer (:mod:`nesyro.llm.llm_writer`), the CSC feedback and the
+scorer share one transport and one set of failure rules:
 
 * :class:`OpenAIEndpoint` sends one request (``chat`` or ``completions``) through the ``openai``
   client, imported lazily. It retries 429 / 5xx / connection errors with exponential backoff
   (honouring ``Retry-After``), fails at once with one line on 401/403 (key), 404 (model or
   route), 400 (request) and timeouts, and records to / replays from a :class:`Cassette`.
   The client's own retries are off: every try is ours, counted and visible.
-* :class:`OpenAIChat` is the :class:`LLM` chat interface, ``complete(messages, max_tokens)`` ->
-  :class:`Completion` (text, tokens from ``usage``, seconds, model). ``max_tokens`` is always
-  sent and bounded: a llama.cpp server reads 0 or a missing value as "until the context is
-  full".
-* :class:`OpenAIWriter` implements :class:`~nesyro.llm.writer.CodeWriter`: it sends the
-  rendered Code Generator Prompt, reads code and T_spec with :mod:`nesyro.llm.parsing`, and on
-  an empty answer, a missing or invalid spec or missing code feeds the problem back in a
-  follow-up message (bounded). Every attempt is kept on the result's ``attempts``; an answer
-  that is still unusable is returned, not raised, so verification records it as a failed
-  round with its feedback and its tokens are counted.
+* :class:`OpenAIChat` is the :class:`~nesyro.llm.chat.LLM` chat interface,
+  ``complete(messages, max_tokens)`` -> :class:`~nesyro.llm.chat.Completion` (text, tokens from
+  ``usage``, seconds, model). ``max_tokens`` is always sent and bounded: a llama.cpp server
+  reads 0 or a missing value as "until the context is full".
 """
 
 from __future__ import annotations
@@ -28,139 +22,21 @@ import json
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol, runtime_checkable
+from dataclasses import dataclass
+from typing import Any
 
 from nesyro.llm.cassette import Cassette
-from nesyro.llm.parsing import ParsedAnswer, parse_answer, retry_message
-from nesyro.llm.writer import WriteRequest, WriterError, WriteResult
+from nesyro.llm.chat import Completion, Kind, LLMError, Message, UsageLog, check_max_tokens
 
 __all__ = [
-    "LLM",
     "OPENAI_INSTALL_HINT",
-    "Attempt",
-    "CallRecord",
-    "Completion",
     "EndpointResponse",
-    "LLMError",
-    "LLMWriteResult",
-    "Message",
     "OpenAIChat",
     "OpenAIEndpoint",
-    "OpenAIWriter",
-    "RoleUsage",
-    "UsageLog",
 ]
 
 OPENAI_INSTALL_HINT = 'pip install "nesyro[openai]"'
-Kind = Literal["chat", "completions"]
-Message = Mapping[str, str]
 _MAX_MESSAGE = 240
-
-
-class LLMError(WriterError):
-    """An LLM call failed for good (after retries where retrying makes sense). One line;
-    ``kind`` is one of auth, not_found, timeout, connection, rate_limit, server,
-    bad_request, response, missing_package, budget. ``attempts``: what a writer got before
-    it failed (nothing is lost)."""
-
-    def __init__(self, message: str, kind: str = "error", attempts: Sequence[Any] = ()) -> None:
-        super().__init__(" ".join(message.split()))
-        self.kind = kind
-        self.attempts: tuple[Any, ...] = tuple(attempts)
-
-
-# -- usage accounting ----------------------------------------------------------------------
-@dataclass(frozen=True)
-class Completion:
-    """One chat answer and what it cost."""
-
-    text: str
-    prompt_tokens: int
-    completion_tokens: int
-    seconds: float
-    model: str
-    finish_reason: str = ""
-    retries: int = 0
-    replayed: bool = False
-
-
-@dataclass(frozen=True)
-class CallRecord:
-    role: str
-    model: str
-    prompt_tokens: int
-    completion_tokens: int
-    seconds: float
-    retries: int = 0
-    replayed: bool = False
-
-
-@dataclass(frozen=True)
-class RoleUsage:
-    calls: int = 0
-    prompt_tokens: int = 0
-    completion_tokens: int = 0
-    seconds: float = 0.0
-
-    @property
-    def tokens(self) -> int:
-        return self.prompt_tokens + self.completion_tokens
-
-
-@dataclass
-class UsageLog:
-    """Every LLM call by role (writer, writer_retry, cot_spec, csc_feedback, probe_goal, ...);
-    shared by the LLMs of one agent so an episode's costs can be split by role."""
-
-    records: list[CallRecord] = field(default_factory=list)
-
-    def add(self, role: str, c: Completion) -> None:
-        self.records.append(
-            CallRecord(
-                role,
-                c.model,
-                c.prompt_tokens,
-                c.completion_tokens,
-                c.seconds,
-                c.retries,
-                c.replayed,
-            )
-        )
-
-    def by_role(self) -> dict[str, RoleUsage]:
-        out: dict[str, RoleUsage] = {}
-        for r in self.records:
-            u = out.get(r.role, RoleUsage())
-            out[r.role] = RoleUsage(
-                u.calls + 1,
-                u.prompt_tokens + r.prompt_tokens,
-                u.completion_tokens + r.completion_tokens,
-                u.seconds + r.seconds,
-            )
-        return out
-
-    def total(self) -> RoleUsage:
-        return RoleUsage(
-            len(self.records),
-            sum(r.prompt_tokens for r in self.records),
-            sum(r.completion_tokens for r in self.records),
-            sum(r.seconds for r in self.records),
-        )
-
-    def reset(self) -> None:
-        self.records.clear()
-
-
-@runtime_checkable
-class LLM(Protocol):
-    """A chat model: what the writer, CSC feedback and probe-goal generators need."""
-
-    name: str
-
-    def complete(
-        self, messages: Sequence[Message], max_tokens: int, *, role: str = "llm"
-    ) -> Completion: ...
 
 
 # -- transport -----------------------------------------------------------------------------
@@ -423,12 +299,6 @@ def _usage(data: Mapping[str, Any]) -> tuple[int, int]:
         return 0, 0
 
 
-def _check_max_tokens(max_tokens: int) -> int:
-    if isinstance(max_tokens, bool) or not isinstance(max_tokens, int) or max_tokens < 1:
-        raise ValueError(f"max_tokens must be a positive integer, got {max_tokens!r}")
-    return max_tokens
-
-
 # -- chat ----------------------------------------------------------------------------------
 class OpenAIChat:
     """The :class:`LLM` chat interface on an :class:`OpenAIEndpoint`."""
@@ -475,7 +345,7 @@ class OpenAIChat:
         """The request body (without model): what is sent and what a cassette is keyed by."""
         body: dict[str, Any] = {"messages": [dict(m) for m in messages]}
         token_field = "max_completion_tokens" if self.endpoint.official else "max_tokens"
-        body[token_field] = _check_max_tokens(max_tokens)
+        body[token_field] = check_max_tokens(max_tokens)
         if self.temperature is not None:
             body["temperature"] = self.temperature
         if self.seed is not None:
@@ -515,171 +385,3 @@ class OpenAIChat:
         )
         self.usage.add(role, c)
         return c
-
-
-# -- the writer ----------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Attempt:
-    """One model answer inside one ``write``: what was asked (``role``, the follow-up text for
-    a retry), what came back, and what was wrong with it (empty if nothing)."""
-
-    index: int
-    role: str
-    request: str
-    answer: str
-    problem: str
-    prompt_tokens: int
-    completion_tokens: int
-    seconds: float
-    finish_reason: str = ""
-    retries: int = 0
-
-
-@dataclass(frozen=True)
-class LLMWriteResult(WriteResult):
-    """A WriteResult that keeps every attempt and says how many LLM calls it took."""
-
-    attempts: tuple[Attempt, ...] = ()
-    llm_calls: int = 1
-    problem: str = ""
-
-
-class OpenAIWriter:
-    """Φ_veri on an OpenAI-compatible chat model; implements CodeWriter (see the module).
-
-    ``llm``: any :class:`LLM` (e.g. one wrapped in a budget); when given, the transport
-    arguments are ignored. ``max_spec_retries``: follow-up messages per ``write`` when the
-    answer is empty or its spec or code is unusable. ``cot``: first ask for T_spec alone with
-    the chain-of-thought prompt ``cot_spec`` (l_cot), then for the code in the same
-    conversation.
-    """
-
-    def __init__(
-        self,
-        model: str,
-        base_url: str | None = None,
-        api_key: str | None = None,
-        timeout_s: float = 60.0,
-        max_retries: int = 4,
-        max_tokens: int = 1024,
-        temperature: float | None = 0.0,
-        cassette: Cassette | None = None,
-        client: Any = None,
-        *,
-        llm: LLM | None = None,
-        max_spec_retries: int = 2,
-        cot: bool = False,
-    ) -> None:
-        self.max_tokens = _check_max_tokens(max_tokens)
-        if max_spec_retries < 0:
-            raise ValueError(f"max_spec_retries must be >= 0, got {max_spec_retries}")
-        self.llm: LLM = llm or OpenAIChat(
-            model, base_url, api_key, timeout_s, max_retries, temperature, cassette, client
-        )
-        self.max_spec_retries = max_spec_retries
-        self.cot = cot
-        self.name = self.llm.name
-        #: every attempt of this episode (``start_episode`` clears it)
-        self.log: list[Attempt] = []
-
-    def start_episode(self) -> None:
-        """A new episode: clear the attempt log, reset the LLM's budget if it has one."""
-        self.log.clear()
-        start = getattr(self.llm, "start_episode", None)
-        if callable(start):
-            start()
-
-    def write(self, request: WriteRequest) -> LLMWriteResult:
-        if not request.prompt.strip():
-            raise WriterError("the request has no rendered prompt for the LLM writer")
-        attempts: list[Attempt] = []
-        messages: list[dict[str, str]] = []
-        spec_json = ""
-        try:
-            if self.cot:
-                spec_json = self._cot_spec(request, messages, attempts)
-                follow = (
-                    "Now write the Python policy code that satisfies this specification, in a "
-                    "```python block, following the implementation requirements above."
-                )
-                messages.append({"role": "user", "content": follow})
-                parsed = self._ask(messages, attempts, "writer", follow, spec_json=spec_json)
-            else:
-                messages.append({"role": "user", "content": request.prompt})
-                parsed = self._ask(messages, attempts, "writer", "(code generator prompt)")
-        except LLMError as e:
-            raise LLMError(str(e), e.kind, [*e.attempts, *attempts]) from None
-        finally:
-            self.log.extend(attempts)
-        return LLMWriteResult(
-            code=parsed.code,
-            spec_json=spec_json or parsed.spec_json,
-            raw=attempts[-1].answer,
-            writer=self.name,
-            prompt_tokens=sum(a.prompt_tokens for a in attempts),
-            completion_tokens=sum(a.completion_tokens for a in attempts),
-            seconds=sum(a.seconds for a in attempts),
-            attempts=tuple(attempts),
-            llm_calls=len(attempts),
-            problem=parsed.problem or "",
-        )
-
-    def _ask(
-        self,
-        messages: list[dict[str, str]],
-        attempts: list[Attempt],
-        role: str,
-        request_text: str,
-        *,
-        spec_json: str = "",
-        need_code: bool = True,
-    ) -> ParsedAnswer:
-        """Ask, parse, and feed problems back up to ``max_spec_retries`` times."""
-        parsed: ParsedAnswer | None = None
-        for i in range(self.max_spec_retries + 1):
-            c = self.llm.complete(
-                messages, self.max_tokens, role=role if i == 0 else role + "_retry"
-            )
-            text = c.text
-            if spec_json:  # CoT: the spec came earlier; judge the code against it
-                text = f"```json\n{spec_json}\n```\n{c.text}"
-            parsed = parse_answer(text, need_code=need_code)
-            attempts.append(
-                Attempt(
-                    len(attempts),
-                    role if i == 0 else role + "_retry",
-                    request_text,
-                    c.text,
-                    parsed.problem or "",
-                    c.prompt_tokens,
-                    c.completion_tokens,
-                    c.seconds,
-                    c.finish_reason,
-                    c.retries,
-                )
-            )
-            if parsed.ok or i == self.max_spec_retries:
-                break
-            part: Literal["both", "spec", "code"] = (
-                "code" if spec_json else ("both" if need_code else "spec")
-            )
-            follow = retry_message(
-                parsed.problem or "", cut_off=c.finish_reason == "length", part=part
-            )
-            messages.append({"role": "assistant", "content": c.text or "(no answer)"})
-            messages.append({"role": "user", "content": follow})
-            request_text = follow
-        assert parsed is not None
-        return parsed
-
-    def _cot_spec(
-        self, request: WriteRequest, messages: list[dict[str, str]], attempts: list[Attempt]
-    ) -> str:
-        """l_cot: reason step by step to T_spec before any code; returns the spec JSON."""
-        from nesyro.llm.feedback import render_prompt, spec_fields_text
-
-        text = render_prompt("cot_spec", task_prompt=request.prompt, spec_fields=spec_fields_text())
-        messages.append({"role": "user", "content": text})
-        parsed = self._ask(messages, attempts, "cot_spec", "(cot_spec prompt)", need_code=False)
-        messages.append({"role": "assistant", "content": attempts[-1].answer or "(no answer)"})
-        return parsed.spec_json if parsed.spec is not None else ""

@@ -5,7 +5,7 @@ API that echoes prompt log-probabilities can give that:
 
 * ``echo`` mode: ``/v1/completions`` with ``echo=true, logprobs=0, max_tokens=1`` (OpenAI's
   legacy format: ``tokens``, ``text_offset``, ``token_logprobs``) — vLLM, llama.cpp servers,
-  :mod:`nesyro.llm.local_server`;
+  :mod:`nesyro.llm.local`;
 * ``prompt_logprobs`` mode: vLLM's extra parameter ``prompt_logprobs=0``;
 * ``auto`` tries echo, then prompt_logprobs, and remembers what worked.
 
@@ -26,14 +26,15 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Literal
 
 from nesyro.llm.cassette import Cassette
-from nesyro.llm.openai_backend import LLMError, OpenAIEndpoint
+from nesyro.llm.chat import LLMError
+from nesyro.llm.openai_backend import OpenAIEndpoint
 from nesyro.llm.scoring import ScorerUnavailable, TokenScores
 
 __all__ = ["EndpointCannotScore", "OpenAIScorer"]
 
 Mode = Literal["auto", "echo", "prompt_logprobs"]
 _HOWTO = (
-    "serve the model with vLLM or a llama.cpp server (or python -m nesyro.llm.local_server) "
+    "serve the model with vLLM or a llama.cpp server (or python -m nesyro.llm.local) "
     "and use --csc openai-compatible --base-url URL, or use --csc embedded"
 )
 
@@ -59,7 +60,7 @@ class OpenAIScorer:
     """A :class:`~nesyro.llm.scoring.Scorer` over ``/v1/completions`` (see the module).
 
     ``logprobs_from_hint``: also send ``echo_logprobs_from=len(prefix)``, which
-    :mod:`nesyro.llm.local_server` reads to compute only the continuation's log-probabilities
+    :mod:`nesyro.llm.local` reads to compute only the continuation's log-probabilities
     (other servers may reject the unknown field, so it is off by default).
     """
 

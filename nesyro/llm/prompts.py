@@ -1,26 +1,46 @@
-"""The paper's prompts (appendix C) as template files users can read and override.
+"""Every prompt nesyro sends, as template files users can read and override, and the one
+renderer for them.
 
-Templates use ``{field}`` placeholders. Rendering with a missing field is an error, never a
-silent blank, and a field that the template does not use is an error too — either would mean
-the prompt is not the one the caller believes it sends.
+The paper's three prompts (appendix C) sit beside the ones this implementation adds (the
+chain-of-thought spec, MakeProbeGoal, the CodeSift and AutoGen reviewers). Templates use
+``{field}`` placeholders. Rendering with a missing field is an error, never a silent blank,
+and a field that the template does not use is an error too — either would mean the prompt is
+not the one the caller believes it sends. A folder (``directory`` or ``$NESYRO_PROMPTS``)
+overrides any template it has; the others still come from the package.
 """
 
 from __future__ import annotations
 
+import os
 import string
 from importlib import resources
 from pathlib import Path
 
-NAMES = (
-    "code_generator",
-    "csc",
-    "csc_feedback",
+from nesyro.symbolic.spec import TaskSpec
+
+__all__ = [
+    "EXTRA_PROMPTS",
+    "NAMES",
+    "PAPER_PROMPTS",
+    "PromptError",
+    "fields",
+    "render",
+    "spec_fields_text",
+    "template",
+]
+
+#: The paper's prompts (appendix C).
+PAPER_PROMPTS = ("code_generator", "csc", "csc_feedback")
+#: Templates added beside the paper's (``csc_verdict``: the contrastive CSC's prompt prefix).
+EXTRA_PROMPTS = (
+    "csc_verdict",
     "cot_spec",
     "probe_goal",
     "codesift_summary",
     "codesift_match",
     "autogen_critic",
 )
+NAMES = PAPER_PROMPTS + EXTRA_PROMPTS
 
 
 class PromptError(ValueError):
@@ -29,8 +49,6 @@ class PromptError(ValueError):
 
 def template(name: str, directory: str | Path | None = None) -> str:
     """The template text; ``directory`` (or ``$NESYRO_PROMPTS``) overrides the packaged one."""
-    import os
-
     override = directory or os.environ.get("NESYRO_PROMPTS")
     if override:
         path = Path(override) / f"{name}.txt"
@@ -42,10 +60,12 @@ def template(name: str, directory: str | Path | None = None) -> str:
 
 
 def fields(text: str) -> tuple[str, ...]:
+    """The ``{field}`` names a template uses, sorted."""
     return tuple(sorted({f for _, f, _, _ in string.Formatter().parse(text) if f}))
 
 
 def render(name: str, directory: str | Path | None = None, **values: object) -> str:
+    """Template ``name`` with ``values`` filled in; every field exactly once (see module)."""
     text = template(name, directory)
     need = set(fields(text))
     missing = sorted(need - values.keys())
@@ -55,3 +75,10 @@ def render(name: str, directory: str | Path | None = None, **values: object) -> 
     if extra:
         raise PromptError(f"prompt {name!r} has no field(s) {', '.join(extra)}")
     return text.format(**{k: str(v) for k, v in values.items()})
+
+
+def spec_fields_text() -> str:
+    """T_spec's fields, one line each with its meaning (for prompts that ask for a spec)."""
+    return "\n".join(
+        f"- {name}: {info.description}" for name, info in TaskSpec.model_fields.items()
+    )

@@ -13,6 +13,7 @@ from nesyro.config import ConfigError, Settings, load_config, merge, resolve
 from nesyro.envs.registry import make
 from nesyro.llm.backends import from_settings, make_feedback, make_scorer, make_writer
 from nesyro.llm.budget import Budget, BudgetedLLM, BudgetedWriter, BudgetExhausted
+from nesyro.llm.chat import Completion, Message
 from nesyro.llm.feedback import (
     PARTS,
     LLMFeedback,
@@ -24,9 +25,9 @@ from nesyro.llm.feedback import (
     parse_four_parts,
     render_feedback_prompt,
 )
-from nesyro.llm.openai_backend import Completion, Message, OpenAIWriter
-from nesyro.policy.writer import WriteRequest, WriterError
+from nesyro.llm.llm_writer import OpenAIWriter
 from nesyro.offline.writer import OfflineWriter
+from nesyro.policy.writer import WriteRequest, WriterError
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall

@@ -7,6 +7,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from stub_server import (
+    StubOpenAIServer,
+    StubReply,
+    StubRequest,
+    chat_reply,
+    closed_port,
+    error_reply,
+)
 
 pytest.importorskip("openai")
 
@@ -15,16 +23,8 @@ from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
 from nesyro.llm.backends import make_scorer, make_writer
 from nesyro.llm.cassette import Cassette, CassetteMiss, request_key
-from nesyro.llm.local_server import (
-    StubOpenAIServer,
-    StubReply,
-    StubRequest,
-    chat_reply,
-    closed_port,
-    error_reply,
-)
-from nesyro.policy.writer import WriteRequest, WriteResult
 from nesyro.offline.writer import OfflineWriter
+from nesyro.policy.writer import WriteRequest, WriteResult
 from nesyro.symbolic.planner import FastDownward
 
 TASK = ("tabletop", "interaction-one", "high", 0)

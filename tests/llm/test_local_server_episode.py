@@ -1,7 +1,7 @@
 """The key test: a real model behind a real OpenAI-compatible HTTP endpoint, used through the
 real ``openai`` client, drives a whole NeSyRo episode.
 
-The server (:mod:`nesyro.llm.local_server`, the embedded Gemma 3 270M loaded as the CSC scorer
+The server (:mod:`nesyro.llm.local`, the embedded Gemma 3 270M loaded as the CSC scorer
 loads it) is started inside the test on a free loopback port and stopped by its PID. A 270M
 base model writes poor code, so what is asserted is the pipeline's behaviour, not success:
 verification rejects the model's mistakes with feedback, every call is traced with tokens,
@@ -23,12 +23,15 @@ pytestmark = [pytest.mark.csc, pytest.mark.slow]
 pytest.importorskip("openai")
 pytest.importorskip("llama_cpp")
 
+from stub_server import closed_port  # noqa: E402
+
 from nesyro.agent.build import make_agent  # noqa: E402
 from nesyro.agent.csc import CommonSenseConfidence  # noqa: E402
 from nesyro.agent.demos import DemoRetriever  # noqa: E402
 from nesyro.agent.pipeline import NeSyRoConfig  # noqa: E402
 from nesyro.envs.registry import make  # noqa: E402
 from nesyro.llm.cassette import Cassette  # noqa: E402
+from nesyro.llm.chat import LLMError  # noqa: E402
 from nesyro.llm.feedback import (  # noqa: E402
     PARTS,
     LLMFeedback,
@@ -36,8 +39,9 @@ from nesyro.llm.feedback import (  # noqa: E402
     feedback_context,
     parse_four_parts,
 )
-from nesyro.llm.local_server import LocalServer, closed_port  # noqa: E402
-from nesyro.llm.openai_backend import LLMError, OpenAIChat, OpenAIWriter  # noqa: E402
+from nesyro.llm.llm_writer import OpenAIWriter  # noqa: E402
+from nesyro.llm.local.launch import LocalServer  # noqa: E402
+from nesyro.llm.openai_backend import OpenAIChat  # noqa: E402
 from nesyro.llm.openai_scorer import OpenAIScorer  # noqa: E402
 from nesyro.offline.writer import OfflineWriter  # noqa: E402
 from nesyro.symbolic.atoms import Atom  # noqa: E402

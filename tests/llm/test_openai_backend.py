@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("openai")
 
-from nesyro.llm.local_server import (
+from stub_server import (
     StubOpenAIServer,
     StubReply,
     StubRequest,
@@ -22,15 +22,13 @@ from nesyro.llm.local_server import (
     closed_port,
     error_reply,
 )
-from nesyro.llm.openai_backend import (
-    LLMError,
-    OpenAIChat,
-    OpenAIEndpoint,
-    OpenAIWriter,
-)
+
+from nesyro.llm.chat import LLMError
+from nesyro.llm.llm_writer import OpenAIWriter
+from nesyro.llm.openai_backend import OpenAIChat, OpenAIEndpoint
 from nesyro.llm.openai_scorer import EndpointCannotScore, OpenAIScorer
 from nesyro.llm.scoring import ScorerUnavailable
-from nesyro.llm.writer import WriteRequest, WriterError
+from nesyro.policy.writer import WriteRequest, WriterError
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.domain import Domain
 

@@ -9,8 +9,16 @@ from pathlib import Path
 
 import pytest
 
-from nesyro.llm.feedback import EXTRA_PROMPTS, render_prompt, spec_fields_text
-from nesyro.llm.prompts import PromptError, fields, render, template
+from nesyro.llm.prompts import (
+    EXTRA_PROMPTS,
+    NAMES,
+    PAPER_PROMPTS,
+    PromptError,
+    fields,
+    render,
+    spec_fields_text,
+    template,
+)
 
 #: Fields of the paper's three prompts, as appendix C writes them (demo_1, demo_2, … are one
 #: ``demonstrations`` block; the CSC prompt's skill code is the scored continuation, appended
@@ -48,6 +56,7 @@ TITLES = {
 }
 CONTINUATION = {"csc": {"skill_code"}}
 EXTRA_FIELDS = {
+    "csc_verdict": {"instruction", "object_list"},
     "cot_spec": {"task_prompt", "spec_fields"},
     "probe_goal": {
         "instruction",
@@ -88,6 +97,15 @@ def _paper_fields(tex: str, title: str) -> set[str]:
     return out
 
 
+def test_one_list_names_every_packaged_template() -> None:
+    """The renderer knows exactly the templates shipped in the package, paper's and added."""
+    folder = Path(__file__).resolve().parents[2] / "nesyro" / "llm" / "prompts"
+    assert set(PAPER_PROMPTS) == PAPER.keys() and set(EXTRA_PROMPTS) == EXTRA_FIELDS.keys()
+    assert sorted(NAMES) == sorted(p.stem for p in folder.glob("*.txt"))
+    with pytest.raises(PromptError, match="unknown prompt 'nope'"):
+        render("nope")
+
+
 @pytest.mark.parametrize("name", sorted(PAPER))
 def test_templates_have_exactly_the_paper_fields(name: str) -> None:
     assert set(fields(template(name))) == PAPER[name]
@@ -119,9 +137,9 @@ def test_missing_and_unused_fields_are_errors(name: str) -> None:
     gone = sorted(missing)[0]
     del missing[gone]
     with pytest.raises(PromptError, match=gone):
-        render_prompt(name, **missing)
+        render(name, **missing)
     with pytest.raises(PromptError, match="surplus"):
-        render_prompt(name, **values, surplus="y")
+        render(name, **values, surplus="y")
 
 
 def test_feedback_prompt_asks_for_the_four_parts() -> None:
@@ -139,13 +157,13 @@ def test_feedback_prompt_asks_for_the_four_parts() -> None:
 @pytest.mark.parametrize("name", EXTRA_PROMPTS)
 def test_extra_templates_render_every_field(name: str) -> None:
     values = {f: f"<<{f.upper()}>>" for f in EXTRA_FIELDS[name]}
-    text = render_prompt(name, **values)
+    text = render(name, **values)
     for v in values.values():
         assert v in text
 
 
 def test_probe_goal_keeps_its_literal_json_braces() -> None:
-    text = render_prompt(
+    text = render(
         "probe_goal",
         instruction="i",
         skill_code="c",
@@ -157,7 +175,7 @@ def test_probe_goal_keeps_its_literal_json_braces() -> None:
 
 
 def test_cot_spec_lists_the_spec_fields() -> None:
-    text = render_prompt("cot_spec", task_prompt="TASK", spec_fields=spec_fields_text())
+    text = render("cot_spec", task_prompt="TASK", spec_fields=spec_fields_text())
     assert text.startswith("TASK")
     for f in ("goal", "bindings", "arg_constraints", "order", "forbidden", "max_calls"):
         assert f"- {f}:" in text
@@ -167,10 +185,8 @@ def test_a_prompt_directory_overrides_extra_templates(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     (tmp_path / "codesift_summary.txt").write_text("Summarise {code}", encoding="utf-8")
-    assert render_prompt("codesift_summary", tmp_path, code="pick(a)") == "Summarise pick(a)"
+    assert render("codesift_summary", tmp_path, code="pick(a)") == "Summarise pick(a)"
     monkeypatch.setenv("NESYRO_PROMPTS", str(tmp_path))
-    assert render_prompt("codesift_summary", code="x") == "Summarise x"
+    assert render("codesift_summary", code="x") == "Summarise x"
     # templates the folder does not have still come from the package
-    assert "{" not in render_prompt(
-        "codesift_match", **dict.fromkeys(EXTRA_FIELDS["codesift_match"], "v")
-    )
+    assert "{" not in render("codesift_match", **dict.fromkeys(EXTRA_FIELDS["codesift_match"], "v"))
