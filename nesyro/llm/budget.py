@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from nesyro.llm.chat import LLM, Completion, LLMError, Message
-from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
+from nesyro.policy.writer import CodeWriter, EpisodicWriter, WriteRequest, WriteResult
 
 __all__ = ["Budget", "BudgetExhausted", "BudgetedLLM", "BudgetedWriter", "estimate_tokens"]
 
@@ -133,15 +133,12 @@ class BudgetedWriter:
 
     def start_episode(self) -> None:
         self.budget.start_episode()
-        inner = getattr(self.writer, "start_episode", None)
-        if callable(inner):
-            inner()
+        if isinstance(self.writer, EpisodicWriter):
+            self.writer.start_episode()
 
     def write(self, request: WriteRequest) -> WriteResult:
         estimate = math.ceil(len(request.prompt) / CHARS_PER_TOKEN)
         self.budget.admit(estimate, 1)
         result = self.writer.write(request)
-        self.budget.charge(
-            result.prompt_tokens, result.completion_tokens, int(getattr(result, "llm_calls", 1))
-        )
+        self.budget.charge(result.prompt_tokens, result.completion_tokens, result.llm_calls)
         return result

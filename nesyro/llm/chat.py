@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol, runtime_checkable
+from typing import Literal, Protocol, runtime_checkable
 
-from nesyro.policy.writer import WriterError
+from nesyro.policy.writer import CallUsage, WriterError, WriterErrorKind
 
 __all__ = [
     "LLM",
@@ -34,15 +34,17 @@ Message = Mapping[str, str]
 
 
 class LLMError(WriterError):
-    """An LLM call failed for good (after retries where retrying makes sense). One line;
-    ``kind`` is one of auth, not_found, timeout, connection, rate_limit, server,
-    bad_request, response, missing_package, budget. ``attempts``: what a writer got before
-    it failed (nothing is lost)."""
+    """An LLM call failed for good (after retries where retrying makes sense), in one line.
+    ``kind`` (a :class:`~nesyro.policy.writer.WriterErrorKind` or its string value) says why;
+    ``attempts``: what a writer got before it failed (nothing is lost)."""
 
-    def __init__(self, message: str, kind: str = "error", attempts: Sequence[Any] = ()) -> None:
-        super().__init__(" ".join(message.split()))
-        self.kind = kind
-        self.attempts: tuple[Any, ...] = tuple(attempts)
+    def __init__(
+        self,
+        message: str,
+        kind: WriterErrorKind | str = WriterErrorKind.WRITE,
+        attempts: Sequence[CallUsage] = (),
+    ) -> None:
+        super().__init__(" ".join(message.split()), kind, attempts)
 
 
 def check_max_tokens(max_tokens: int) -> int:

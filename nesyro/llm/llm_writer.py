@@ -43,10 +43,10 @@ class Attempt:
 
 @dataclass(frozen=True)
 class LLMWriteResult(WriteResult):
-    """A WriteResult that keeps every attempt and says how many LLM calls it took."""
+    """A WriteResult that keeps every attempt (``llm_calls`` counts them) and what was still
+    wrong with the last answer (``problem``, empty if nothing)."""
 
     attempts: tuple[Attempt, ...] = ()
-    llm_calls: int = 1
     problem: str = ""
 
 
