@@ -24,9 +24,9 @@ from pathlib import Path
 from nesyro.bench.runner import run_sweep
 from nesyro.bench.store import rows_from
 from nesyro.bench.suite import grid
+from nesyro.envs.base import LEVELS
 
 MODES = ("paper", "strict", "probabilistic")
-LEVELS = ("high", "low", "stochastic", "complete")
 METHOD = "nesyro-no-csc"
 
 

@@ -39,7 +39,6 @@ from nesyro.agent.validation import (
     lc_accepts,
     logic_confidence,
     make_probe_goal,
-    progress,
     relevant_unknowns,
     spec_goal,
 )
@@ -49,7 +48,7 @@ from nesyro.llm.prompts import render
 from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
 from nesyro.symbolic.atoms import Atom, GLit, Obj
-from nesyro.symbolic.belief import Belief, History
+from nesyro.symbolic.belief import Belief, History, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.goals import GoalItem

@@ -86,15 +86,6 @@ def static_predicates(domain: Domain) -> frozenset[str]:
     return frozenset(p.name for p in domain.predicates if p.name not in changed)
 
 
-def progress(
-    domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Sequence[SkillCall]
-) -> Belief:
-    """The belief after calls, assuming each succeeds: its effects become known."""
-    for call in calls:
-        belief = belief.assume(domain.ground(call.skill, call.args, objects).effects)
-    return belief
-
-
 def logic_confidence(
     domain: Domain,
     objects: Sequence[Obj],

@@ -23,9 +23,8 @@ from pathlib import Path
 from typing import Any
 
 from nesyro.bench.store import COLUMNS, rows_from
-from nesyro.envs.base import TASK_TYPES
+from nesyro.envs.base import LEVELS, TASK_TYPES
 
-LEVELS = ("high", "low", "stochastic", "complete")
 LEVEL_NAMES = {"high": "High", "low": "Low", "stochastic": "Stochastic", "complete": "Complete"}
 #: Our method ids → the paper's row names (methods added later without a paper row show as is).
 PAPER_NAMES = {

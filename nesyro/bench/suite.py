@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from nesyro.envs.base import TASK_TYPES, Level
+from nesyro.envs.base import LEVELS, TASK_TYPES, Level
 
 
 @dataclass(frozen=True, order=True)
@@ -27,16 +27,13 @@ class EpisodeKey:
         return f"{self.method}/{self.env}/{self.task}/{self.level}/seed{self.seed}"
 
 
-ALL_LEVELS: tuple[str, ...] = tuple(lv.value for lv in Level)
-
-
 def parse_levels(levels: str | Iterable[str]) -> tuple[str, ...]:
     """'all' or names (case-insensitive); returns Level values in the paper's column order."""
     names = _split(levels)
     if names == ("all",):
-        return ALL_LEVELS
+        return LEVELS
     chosen = {Level.parse(n).value for n in names}  # raises ValueError naming the choices
-    return tuple(lv for lv in ALL_LEVELS if lv in chosen)
+    return tuple(lv for lv in LEVELS if lv in chosen)
 
 
 def available_methods() -> tuple[str, ...]:

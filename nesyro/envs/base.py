@@ -38,6 +38,8 @@ class Level(Enum):
             ) from None
 
 
+#: The levels' names, in the paper's order: the one list sweeps, reports and demos use.
+LEVELS: tuple[str, ...] = tuple(lv.value for lv in Level)
 TASK_TYPES = ("Object Relocation", "Object Interaction", "Auxiliary Manipulation", "Long-Horizon")
 
 

@@ -30,11 +30,11 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.offline import mistakes as mk
 from nesyro.offline.profiles import FaultProfile
 from nesyro.offline.writer import believed_state, causal_links
 from nesyro.policy.parse import PolicyError, parse_policy
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.goals import IDENTITY
 

@@ -31,9 +31,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from nesyro.policy.writer import WriteRequest
 from nesyro.offline.grammar import InstructionError, lexicon_for, parse_instruction
 from nesyro.offline.profiles import PER_CALL
+from nesyro.policy.writer import WriteRequest
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall

@@ -27,15 +27,15 @@ from collections.abc import Iterable, Sequence
 from itertools import product
 from typing import Any
 
-from nesyro.policy.writer import WriteRequest, WriterError, WriteResult
 from nesyro.offline.grammar import (
     InstructionError,
     Lexicon,
     lexicon_for,
     parse_instruction,
 )
+from nesyro.policy.writer import WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit, Obj
-from nesyro.symbolic.belief import Belief, Truth
+from nesyro.symbolic.belief import Belief, Truth, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill, naive_completion
 from nesyro.symbolic.goals import IDENTITY, GoalItem, Know, Subgoal
@@ -49,21 +49,10 @@ __all__ = [
     "causal_links",
     "order_constraints",
     "probe_domain",
-    "progress",
 ]
 
 
 # -- believed states -----------------------------------------------------------------------
-def progress(
-    domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Iterable[SkillCall]
-) -> Belief:
-    """The belief after ``calls``, taking each call's effects as known (what the code writer
-    expects them to do); sensed atoms stay as they are, since the outcome is not known yet."""
-    for c in calls:
-        belief = belief.assume(domain.ground(c.skill, c.args, objects).effects)
-    return belief
-
-
 def identity_predicates(domain: Domain) -> frozenset[str]:
     """Predicates a naive writer reads off appearance (``is_a`` from ``looks_like``)."""
     return frozenset(p.name for p in domain.predicates if isinstance(p.assume, str))

@@ -11,8 +11,14 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from enum import Enum
+from typing import TYPE_CHECKING
 
 from nesyro.symbolic.atoms import Atom, GLit
+
+if TYPE_CHECKING:
+    from nesyro.symbolic.atoms import Obj
+    from nesyro.symbolic.calls import SkillCall
+    from nesyro.symbolic.domain import Domain
 
 
 class Truth(Enum):
@@ -126,3 +132,15 @@ class History:
 
     def __len__(self) -> int:
         return len(self.observations)
+
+
+def progress(
+    domain: Domain, objects: Iterable[Obj], belief: Belief, calls: Iterable[SkillCall]
+) -> Belief:
+    """The belief after ``calls``, assuming each succeeds: its effects become known (what the
+    code writer and validation expect them to do); sensed atoms stay as they are, since the
+    outcome of a sensing call is not known before it runs."""
+    objects = tuple(objects)
+    for c in calls:
+        belief = belief.assume(domain.ground(c.skill, c.args, objects).effects)
+    return belief

@@ -9,10 +9,10 @@ import pytest
 
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
-from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
 from nesyro.offline.faults import ALL_FAULTS, FaultInjector
 from nesyro.offline.writer import OfflineWriter, believed_state, causal_links
 from nesyro.policy.parse import PolicyError, parse_policy
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall

@@ -9,9 +9,9 @@ import pytest
 
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
-from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.offline.writer import OfflineWriter, order_constraints
 from nesyro.policy.parse import parse_policy
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief, History, Truth
 from nesyro.symbolic.calls import SkillCall

@@ -14,7 +14,6 @@ import pytest
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.llm.backends import make_writer
-from nesyro.policy.writer import WriteRequest
 from nesyro.offline.faults import FaultInjector
 from nesyro.offline.profiles import (
     LLM,
@@ -27,6 +26,7 @@ from nesyro.offline.profiles import (
 )
 from nesyro.offline.writer import OfflineWriter
 from nesyro.policy.parse import PolicyError, parse_policy
+from nesyro.policy.writer import WriteRequest
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall
