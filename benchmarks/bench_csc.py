@@ -174,7 +174,7 @@ def validation_table(console: Console, threads: int | None, repeats: int) -> int
         SkillCall("place", ("tomato_1", "plate")),
         SkillCall("open_drawer", ("drawer_top",)),
     ]
-    retriever = DemoRetriever()
+    retriever = DemoRetriever.for_env("tabletop")
     table = Table(
         title=f"CSC per validation call ({scorer.name}, {scorer_threads(threads)} threads)"
     )

@@ -426,7 +426,7 @@ def scorers(names: Sequence[str]) -> Iterator[tuple[str, Callable[[Case], float]
     for name in names:
         try:
             if base is None:
-                base = default_csc()
+                base = default_csc("tabletop")
         except Exception as exc:
             print(f"scorer {name} unavailable: {exc}", file=sys.stderr)
             return
@@ -467,9 +467,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         print(counts)
         return 0
-    from nesyro.agent.calibrate import shipped_epsilon
+    from nesyro.agent.calibrate import epsilon_for
 
-    eps = shipped_epsilon(0.0)
+    eps = epsilon_for("tabletop", 0.0)
     results = [score_all(n, j, cases, progress=not args.json) for n, j in scorers(args.scorers)]
     if args.json:
         for r in results:

@@ -62,7 +62,11 @@ def run_episode(
     scorer = OpenAIScorer(
         srv.model_name, base_url=srv.base_url, timeout_s=300, logprobs_from_hint=True
     )
-    csc = CommonSenseConfidence(scorer, DemoRetriever()) if method == "nesyro" else None
+    csc = (
+        CommonSenseConfidence(scorer, DemoRetriever.for_env(env_name))
+        if method == "nesyro"
+        else None
+    )
     agent = make_agent(
         method,
         writer=writer,
@@ -156,7 +160,7 @@ def csc_workload() -> tuple[list[str], list[str]]:
     env = make("tabletop")
     obs, instruction, _ = env.reset(0, {"task": "interaction-one", "level": "high"})
     belief = History().add(obs).belief()
-    csc = CommonSenseConfidence(None, DemoRetriever())  # type: ignore[arg-type]
+    csc = CommonSenseConfidence(None, DemoRetriever.for_env("tabletop"))  # type: ignore[arg-type]
     calls = [
         SkillCall("check_lock", ("drawer_top",)),
         SkillCall("open_drawer", ("drawer_top",)),

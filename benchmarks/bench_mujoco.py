@@ -32,9 +32,9 @@ import mujoco
 from rich.console import Console
 from rich.table import Table
 
+from nesyro.domains.household.mujoco import MujocoTabletopEnv
 from nesyro.envs.base import Level
 from nesyro.envs.checker import world_domain
-from nesyro.envs.mujoco import MujocoTabletopEnv
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward

@@ -57,6 +57,7 @@ from rich.console import Console
 from rich.table import Table
 
 from nesyro.agent.build import default_csc, default_writer, make_agent
+from nesyro.agent.calibrate import epsilon_for
 from nesyro.agent.csc import CommonSenseConfidence, CSCResult
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.agent.trace import EpisodeTrace
@@ -553,7 +554,8 @@ def run(keys: Sequence[EpisodeKey], csc: RecordingCSC | None, err: Console) -> l
     planner = FastDownward(timeout_s=30.0)  # as the sweep runner's
     oracle_planner = FastDownward.optimal(timeout_s=60.0)
     writer = default_writer(planner)
-    config = NeSyRoConfig() if csc is not None else NeSyRoConfig(use_csc=False)
+    eps = epsilon_for("tabletop")  # the household ε, which tabletop and realworld share
+    config = NeSyRoConfig(epsilon=eps) if csc is not None else NeSyRoConfig(use_csc=False)
     agent = make_agent("nesyro", writer=writer, planner=planner, csc=csc, config=config)
     envs: dict[str, SymbolicEnv] = {}
     records: list[dict[str, Any]] = []
@@ -731,7 +733,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     csc_load = 0.0
     if not args.no_csc:
         try:
-            csc = RecordingCSC(default_csc())
+            csc = RecordingCSC(default_csc("tabletop"))
         except ScorerUnavailable as e:
             err.print(f"error: the CSC model is unavailable ({e}); run with --no-csc")
             return 1

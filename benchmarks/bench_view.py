@@ -82,13 +82,16 @@ def fill(db: Path, episodes: int) -> tuple[int, int]:
 
 def probe_trace(use_csc: bool) -> dict[str, Any]:
     from nesyro.agent.build import default_csc, make_agent
+    from nesyro.agent.calibrate import epsilon_for
+    from nesyro.agent.pipeline import NeSyRoConfig
     from nesyro.envs.registry import make
     from nesyro.offline.writer import OfflineWriter
     from nesyro.symbolic.planner import FastDownward
 
     fd = FastDownward()
-    csc = default_csc() if use_csc else None
-    agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc)
+    csc = default_csc("tabletop") if use_csc else None
+    config = NeSyRoConfig(epsilon=epsilon_for("tabletop"))
+    agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc, config=config)
     trace = agent.run(make("tabletop", sensing_noise=False), "longhorizon-dice", "high", 1)
     return json.loads(trace.dumps())
 

@@ -35,12 +35,12 @@ def default_writer(
     return make_writer("offline", planner=planner, fault_rate=fault_rate, seed=seed)
 
 
-def default_csc() -> CommonSenseConfidence:
-    """The embedded Gemma 3 270M scorer with the packaged demonstration library."""
+def default_csc(env: str) -> CommonSenseConfidence:
+    """The embedded Gemma 3 270M scorer with the environment's own demonstration library."""
     from nesyro.agent.demos import DemoRetriever
     from nesyro.llm.llamacpp_scorer import load_default_scorer
 
-    return CommonSenseConfidence(load_default_scorer(), DemoRetriever())
+    return CommonSenseConfidence(load_default_scorer(), DemoRetriever.for_env(env))
 
 
 def make_agent(

@@ -14,6 +14,11 @@ comparable across skills) ε is instead a split-conformal threshold (``rule="con
 default): the k-th smallest pooled score with k = ⌊(1 − coverage)(n + 1)⌋, so that a new
 grounded call exchangeable with the calibration ones passes with probability ≥ ``coverage``
 (0.95). The lower quartile is computed and recorded beside it (``rule="quartile"`` ships it).
+
+ε is a property of an environment's domain and demonstrations: each
+:class:`~nesyro.envs.registry.EnvSpec` names its file (``epsilon_path``), ``nesyro calibrate
+--env NAME`` writes it, and :func:`epsilon_for` reads it — an environment without one gets
+:data:`FALLBACK_EPSILON`, never another domain's.
 """
 
 from __future__ import annotations
@@ -23,20 +28,21 @@ import math
 import statistics
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
-from importlib import resources
 from itertools import product
 from pathlib import Path
 
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.envs.base import Environment, Level
+from nesyro.envs.registry import spec
 from nesyro.symbolic.belief import Belief, History
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
 
-EPSILON_FILE = "epsilon.json"
+#: ε where an environment has no calibration file (an uncalibrated guess).
+FALLBACK_EPSILON = 0.2
 #: ε is calibrated on seeds from here on, disjoint from the benchmark's (a sweep runs seeds
-#: 0..trials-1) and from the demonstrations' (:data:`nesyro.agent.demos.DEMO_SEED_BASE`).
+#: 0..trials-1) and from the demonstrations' (:data:`nesyro.agent.demo_gen.DEMO_SEED_BASE`).
 CALIBRATION_SEED_BASE = 200_000
 
 
@@ -157,14 +163,26 @@ def conformal_threshold(scores: Sequence[float], coverage: float) -> float:
     return ordered[min(k, len(ordered)) - 1]
 
 
-def shipped_epsilon(default: float) -> float:
-    """ε from the packaged calibration file, written by ``nesyro calibrate``."""
+def read_epsilon(path: Path | None, default: float = FALLBACK_EPSILON) -> float:
+    """ε from a calibration file written by ``nesyro calibrate``; ``default`` without one."""
+    if path is None:
+        return default
     try:
-        text = resources.files("nesyro").joinpath(f"data/{EPSILON_FILE}").read_text("utf-8")
-        return float(json.loads(text)["epsilon"])
-    except (FileNotFoundError, KeyError, ValueError):
+        return float(json.loads(path.read_text("utf-8"))["epsilon"])
+    except (FileNotFoundError, KeyError, ValueError, TypeError):
         return default
 
 
-def package_epsilon_path() -> Path:
-    return Path(__file__).resolve().parent.parent / "data" / EPSILON_FILE
+def epsilon_for(env: str, default: float = FALLBACK_EPSILON) -> float:
+    """The environment's calibrated ε (its ``EnvSpec.epsilon_path``), or ``default``."""
+    return read_epsilon(spec(env).epsilon_path, default)
+
+
+def epsilon_path(env: str) -> Path:
+    """Where ``nesyro calibrate --env NAME`` writes the environment's ε."""
+    path = spec(env).epsilon_path
+    if path is None:
+        raise ValueError(
+            f"environment {env!r} declares no epsilon_path; pass --output to say where ε goes"
+        )
+    return path

@@ -210,12 +210,13 @@ def _binary_lc(
     )
 
 
-def spec_goal(spec: TaskSpec) -> tuple[GoalItem, ...]:
-    """LC's goal from a T_spec: its goal atoms and the identities its bindings require."""
+def spec_goal(domain: Domain, spec: TaskSpec) -> tuple[GoalItem, ...]:
+    """LC's goal from a T_spec: its goal atoms and the identities its bindings require (in
+    the domain's own identity predicate)."""
     items: list[GoalItem] = [parse_goal(text) for text in spec.goal]
     for b in spec.bindings:
         if b.category:
-            items.append(GLit(Atom("is_a", (b.object, b.category))))
+            items.append(GLit(domain.identity_atom(b.object, b.category)))
     return tuple(dict.fromkeys(items))
 
 

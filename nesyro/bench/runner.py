@@ -78,23 +78,34 @@ class NesyroWorkbench:
 
         self.config = config
         self.planner = FastDownward(timeout_s=config.planner_timeout)
-        self._csc: Any = None
+        self._csc: dict[str, Any] = {}
+        self._scorer: Any = None
 
-    def _csc_for(self, method: str) -> Any:
-        from nesyro.agent.build import default_csc, needs_csc
+    def _csc_for(self, method: str, env: str) -> Any:
+        """One CSC per environment — its own demonstrations — over one scorer per process."""
+        from nesyro.agent.build import needs_csc
 
         if self.config.no_csc or not needs_csc(method):
             return None
-        if self._csc is None:
+        if env not in self._csc:
+            from nesyro.agent.csc import CommonSenseConfidence
+            from nesyro.agent.demos import DemoRetriever
+
+            demos = DemoRetriever.for_env(env)
+            self._csc[env] = CommonSenseConfidence(self._shared_scorer(), demos)
+        return self._csc[env]
+
+    def _shared_scorer(self) -> Any:
+        if self._scorer is None:
             if self.config.csc == "embedded":
-                self._csc = default_csc()
+                from nesyro.llm.llamacpp_scorer import load_default_scorer
+
+                self._scorer = load_default_scorer()
             else:  # the paper's CSC-model comparison (Table 6): any other scorer
-                from nesyro.agent.csc import CommonSenseConfidence
-                from nesyro.agent.demos import DemoRetriever
                 from nesyro.llm.backends import make_scorer
 
-                self._csc = CommonSenseConfidence(make_scorer(self.config.csc), DemoRetriever())
-        return self._csc
+                self._scorer = make_scorer(self.config.csc)
+        return self._scorer
 
     def _writer(self, seed: int) -> Any:
         from nesyro.agent.build import default_writer
@@ -102,22 +113,24 @@ class NesyroWorkbench:
         return default_writer(self.planner, self.config.fault_rate, seed)
 
     def identity(self, method: str) -> tuple[str, str | None]:
-        csc = self._csc_for(method)
-        return self._writer(0).name, (csc.name if csc is not None else None)
+        from nesyro.agent.build import needs_csc
+
+        if self.config.no_csc or not needs_csc(method):
+            return self._writer(0).name, None
+        scorer = self._shared_scorer()
+        return self._writer(0).name, getattr(scorer, "name", type(scorer).__name__)
 
     def agent(self, key: EpisodeKey) -> Agent:
         from nesyro.agent.build import make_agent
+        from nesyro.agent.calibrate import epsilon_for
         from nesyro.agent.pipeline import NeSyRoConfig
 
-        csc = self._csc_for(key.method)
+        csc = self._csc_for(key.method, key.env)
         if csc is not None:
             csc.calls = 0  # the trace reports this counter as the episode's CSC calls
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
-        config = (
-            NeSyRoConfig(lc=self.config.lc)
-            if self.config.epsilon is None
-            else NeSyRoConfig(epsilon=self.config.epsilon, lc=self.config.lc)
-        )
+        eps = epsilon_for(key.env) if self.config.epsilon is None else self.config.epsilon
+        config = NeSyRoConfig(epsilon=eps, lc=self.config.lc)
         return make_agent(
             key.method,
             writer=self._writer(key.seed),

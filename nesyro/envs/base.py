@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any, Protocol, runtime_checkable
 
-from nesyro.symbolic.atoms import Atom, Obj
+from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Observation
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain
@@ -45,20 +45,31 @@ TASK_TYPES = ("Object Relocation", "Object Interaction", "Auxiliary Manipulation
 
 @dataclass(frozen=True)
 class Task:
-    """One instruction of a scene, with the hidden facts that make it hard (its essentials)."""
+    """One instruction of a scene, with the hidden facts that make it hard (its essentials).
+
+    ``essentials`` name essential-observation kinds, ``"kind"`` or ``"kind:argument"``, that
+    the scene declares (:attr:`~nesyro.envs.symbolic_env.Scene.essential_kinds`; the generic
+    ``identity:<category>`` needs only the domain's conventions). ``forced``: ground literals
+    the task sets at reset over whatever the seed drew — a room that starts dark is
+    ``not lit()`` — so a scene needs no task-specific switches in its world builder.
+    """
 
     id: str
     type: str
     instruction: str
     goal: tuple[Subgoal, ...]
-    essentials: tuple[str, ...]  # "identity:<category>", "locks", "contents", "light"
-    dark: bool = False
+    essentials: tuple[str, ...]
+    forced: tuple[GLit, ...] = ()
     probe_target: str = ""
 
 
 @dataclass(frozen=True)
 class EssentialObs:
     """One essential observation: a group of hidden atoms revealed or hidden together."""
+
+    def forces(self, literal: GLit) -> bool:
+        """Whether the task sets ``literal`` at reset (e.g. a scene's "starts dark" hint)."""
+        return literal in self.forced
 
     label: str
     atoms: frozenset[Atom]

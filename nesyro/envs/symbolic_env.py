@@ -11,17 +11,18 @@ a real robot, and IA is counted separately for documented and undocumented hazar
 from __future__ import annotations
 
 import random
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 from typing import Any
 
 from nesyro.envs.base import EssentialObs, Level, Task
 from nesyro.envs.world import WorldModel
-from nesyro.symbolic.atoms import Atom, Obj
+from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Observation
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
-from nesyro.symbolic.goals import IDENTITY, goal_conditions
+from nesyro.symbolic.goals import goal_conditions
 
 
 @dataclass(frozen=True)
@@ -33,14 +34,81 @@ class World:
     positions: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
+#: How a scene turns an essential-observation kind into groups of hidden atoms:
+#: ``kind(domain, world, argument)`` where ``argument`` is what follows ``kind:`` in a task's
+#: essentials ("" when nothing does). Each group is hidden or revealed as a whole.
+EssentialKind = Callable[[Domain, World, str], Iterable[EssentialObs]]
+
+
+def identity_essentials(domain: Domain, world: World, category: str) -> tuple[EssentialObs, ...]:
+    """``identity:<category>``: for every object that *looks like* the category, the group of
+    its identity atoms over all categories. Generic through the domain's conventions."""
+    conv = domain.conventions
+    if conv.identity is None or conv.appearance is None:
+        raise DomainError(
+            f"essential kind identity:{category} needs the domain's identity and appearance "
+            f"predicates; domain {domain.name!r} declares {conv}"
+        )
+    if category not in domain.categories(world.objects):
+        raise DomainError(
+            f"essential kind identity:{category}: unknown category; categories are: "
+            f"{', '.join(domain.categories(world.objects)) or 'none'}"
+        )
+    subject_type = domain.predicate(conv.identity).params[0][1]
+    categories = domain.categories(world.objects)
+    groups = []
+    for x in domain.objects_of(world.objects, subject_type):
+        if domain.appearance_atom(x, category) in world.state:
+            atoms = frozenset(domain.identity_atom(x, c) for c in categories)
+            groups.append(EssentialObs(f"identity of {x}", atoms))
+    return tuple(groups)
+
+
+#: Kinds every scene has; a scene's own kinds of the same name take precedence.
+GENERIC_ESSENTIALS: Mapping[str, EssentialKind] = MappingProxyType(
+    {"identity": identity_essentials}
+)
+
+
 @dataclass(frozen=True)
 class Scene:
+    """Objects, tasks and hidden-state randomisation of one environment over a domain.
+
+    ``essential_kinds``: the scene's own essential-observation kinds by name (see
+    :data:`EssentialKind`), next to :data:`GENERIC_ESSENTIALS`. Every task's essentials and
+    forced literals are checked against them and the domain when the scene is built."""
+
     name: str
     description: str
     domain: Domain
     tasks: tuple[Task, ...]
     build: Callable[[random.Random, Task], World]
     world: WorldModel = field(default_factory=WorldModel)
+    essential_kinds: Mapping[str, EssentialKind] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        kinds = self.kinds()
+        for task in self.tasks:
+            for kind in task.essentials:
+                if kind.split(":", 1)[0] not in kinds:
+                    raise DomainError(
+                        f"scene {self.name}: task {task.id}: unknown essential observation kind "
+                        f"{kind!r}; kinds are: {', '.join(sorted(kinds))}"
+                    )
+            for lt in task.forced:
+                try:
+                    pred = self.domain.predicate(lt.atom.predicate)
+                except DomainError as e:
+                    where = f"scene {self.name}: task {task.id}: forced {lt}"
+                    raise DomainError(f"{where}: {e}") from None
+                if pred.arity != len(lt.atom.args):
+                    raise DomainError(
+                        f"scene {self.name}: task {task.id}: forced {lt}: {pred.name} takes "
+                        f"{pred.arity} arguments"
+                    )
+
+    def kinds(self) -> Mapping[str, EssentialKind]:
+        return {**GENERIC_ESSENTIALS, **self.essential_kinds}
 
 
 class InvalidCall(DomainError):
@@ -58,30 +126,26 @@ def hidden_count(level: Level, n: int, rng: random.Random) -> int:
     return rng.randint(0, n)
 
 
-def essential_observations(domain: Domain, task: Task, world: World) -> tuple[EssentialObs, ...]:
-    objs = world.objects
+def essential_observations(scene: Scene, task: Task, world: World) -> tuple[EssentialObs, ...]:
+    """The task's essential observations in this world, by the scene's kinds."""
+    kinds = scene.kinds()
     groups: list[EssentialObs] = []
-    categories = domain.objects_of(domain.constants, "category")
     for kind in task.essentials:
-        if kind.startswith("identity:"):
-            cat = kind.split(":", 1)[1]
-            for x in domain.objects_of(objs, "item"):
-                if Atom("looks_like", (x, cat)) in world.state:
-                    atoms = frozenset(Atom(IDENTITY, (x, c)) for c in categories)
-                    groups.append(EssentialObs(f"identity of {x}", atoms))
-        elif kind == "locks":
-            for d in domain.objects_of(objs, "drawer"):
-                groups.append(EssentialObs(f"lock of {d}", frozenset({Atom("locked", (d,))})))
-        elif kind == "contents":
-            items = domain.objects_of(objs, "item")
-            for d in domain.objects_of(objs, "drawer"):
-                atoms = {Atom("empty", (d,))} | {Atom("in_drawer", (o, d)) for o in items}
-                groups.append(EssentialObs(f"contents of {d}", frozenset(atoms)))
-        elif kind == "light":
-            groups.append(EssentialObs("whether the light is on", frozenset({Atom("lit")})))
-        else:
+        name, _, arg = kind.partition(":")
+        fn = kinds.get(name)
+        if fn is None:
             raise DomainError(f"task {task.id}: unknown essential observation kind {kind!r}")
+        groups.extend(fn(scene.domain, world, arg))
     return tuple(groups)
+
+
+def force(state: frozenset[Atom], literals: Iterable[GLit]) -> frozenset[Atom]:
+    """The state with the literals made to hold (a task's forced facts)."""
+    literals = tuple(literals)
+    return frozenset(
+        (state - {lt.atom for lt in literals if not lt.positive})
+        | {lt.atom for lt in literals if lt.positive}
+    )
 
 
 class SymbolicEnv:
@@ -162,12 +226,14 @@ class SymbolicEnv:
         self._sensing = self.world_model = world_model
         self.world_domain = world_model.extend(self.domain)
         world = self.scene.build(random.Random(f"{self.name}:{task.id}:{seed}"), task)
+        if task.forced:
+            world = replace(world, state=force(world.state, task.forced))
         self._world, self._task, self._state = world, task, world.state
         self._ia = self._ia_undocumented = 0
         self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
         self._sensing_rng = random.Random(f"{self.name}:{task.id}:{seed}:sensing")
         self.trajectory = []
-        self._essentials = essential_observations(self.domain, task, world)
+        self._essentials = essential_observations(self.scene, task, world)
         level_rng = random.Random(f"{self.name}:{task.id}:{seed}:{level.value}")
         k = hidden_count(level, len(self._essentials), level_rng)
         self._hidden = tuple(sorted(level_rng.sample(self._essentials, k), key=lambda e: e.label))

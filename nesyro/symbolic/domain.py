@@ -250,6 +250,33 @@ class Domain:
     def objects_of(self, objects: Iterable[Obj], type_name: str) -> tuple[str, ...]:
         return tuple(sorted(o.name for o in objects if self.is_a_type(o.type, type_name)))
 
+    # -- the roles of Conventions ------------------------------------------------------------
+    def categories(self, objects: Iterable[Obj] = ()) -> tuple[str, ...]:
+        """The categories an identity may name: constants and objects of the category type
+        (none when the domain declares no category type)."""
+        cat = self.conventions.category_type
+        return () if cat is None else self.objects_of((*self.constants, *objects), cat)
+
+    def identity_atom(self, thing: str, category: str) -> Atom:
+        """The atom "``thing`` really is a ``category``" in the domain's own words."""
+        name = self.conventions.identity
+        if name is None:
+            raise DomainError(
+                f"domain {self.name!r} declares no identity predicate (Conventions.identity), "
+                f"so nothing can be required to really be {_article(category)} {category}"
+            )
+        return Atom(name, (thing, category))
+
+    def appearance_atom(self, thing: str, category: str) -> Atom | None:
+        """The atom "``thing`` looks like a ``category``", or None without an appearance."""
+        name = self.conventions.appearance
+        return None if name is None else Atom(name, (thing, category))
+
+    def is_scene_object(self, obj: Obj) -> bool:
+        """Not a category: what object lists shown to writers and in errors consist of."""
+        cat = self.conventions.category_type
+        return cat is None or not self.is_a_type(obj.type, cat)
+
     # -- validation ------------------------------------------------------------------------
     def _validate(self) -> None:
         seen: set[str] = {"object"}
@@ -406,10 +433,9 @@ class Domain:
         for arg, (var, typ) in zip(args, skill.params, strict=True):
             obj = objs.get(arg)
             if obj is None:
-                cat = self.conventions.category_type
+                shown = sorted(o for o, ob in objs.items() if self.is_scene_object(ob))
                 raise DomainError(
-                    f"{skill_name}: unknown object {arg!r}; objects are: "
-                    f"{', '.join(sorted(o for o in objs if objs[o].type != cat))}"
+                    f"{skill_name}: unknown object {arg!r}; objects are: {', '.join(shown)}"
                 )
             if not self.is_a_type(obj.type, typ):
                 raise DomainError(

@@ -1,10 +1,11 @@
 """Task goals: what an instruction asks for, judged on the true state (GC and SR).
 
 A goal is a conjunction of :class:`Subgoal` s such as "two objects that really are tomatoes
-are on the plate" or "some drawer is open". Identity is part of the goal — moving a look-alike
-onto the plate does not count — which is why partial observability matters. The same subgoals
-compile to existential PDDL goals (:mod:`nesyro.symbolic.pddl`), so the planner can solve a
-task under full knowledge without anyone choosing which objects to use.
+are on the plate" or "some drawer is open". Identity (the domain's
+:attr:`~nesyro.symbolic.domain.Conventions.identity` predicate) is part of the goal — moving a
+look-alike onto the plate does not count — which is why partial observability matters. The
+same subgoals compile to existential PDDL goals (:mod:`nesyro.symbolic.pddl`), so the planner
+can solve a task under full knowledge without anyone choosing which objects to use.
 """
 
 from __future__ import annotations
@@ -16,12 +17,15 @@ from itertools import combinations
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.domain import Domain, DomainError
 
+#: Household's identity predicate, kept only until nesyro.offline reads
+#: ``domain.conventions.identity``; generic code must not use it.
 IDENTITY = "is_a"
 
 
 @dataclass(frozen=True)
 class Subgoal:
-    """``count`` distinct objects of ``subject_type`` (really of ``category``, if given) satisfy
+    """``count`` distinct objects of ``subject_type`` (really of ``category``, if given: the
+    domain's identity predicate holds of the object and the category) satisfy
     ``relation``: unary ``relation(x)``, or binary ``relation(x, t)`` where ``target`` is an
     object name, or a type name meaning "some object of that type"."""
 
@@ -52,6 +56,7 @@ Goal = tuple[GoalItem, ...]
 
 
 def check_subgoal(domain: Domain, sg: Subgoal, objects: Iterable[Obj]) -> None:
+    objects = tuple(objects)
     pred = domain.predicate(sg.relation)
     if pred.arity not in (1, 2):
         raise DomainError(f"subgoal relation {sg.relation!r} must be unary or binary")
@@ -64,6 +69,17 @@ def check_subgoal(domain: Domain, sg: Subgoal, objects: Iterable[Obj]) -> None:
     names = {o.name for o in (*domain.constants, *objects)}
     if sg.target and sg.target not in names and sg.target not in domain.type_names:
         raise DomainError(f"subgoal {sg}: target {sg.target!r} is neither an object nor a type")
+    if sg.category is not None:
+        if domain.conventions.identity is None:
+            raise DomainError(
+                f"subgoal {sg}: names category {sg.category!r}, but domain {domain.name!r} "
+                "declares no identity predicate (Conventions.identity)"
+            )
+        if sg.category not in domain.categories(objects):
+            raise DomainError(
+                f"subgoal {sg}: unknown category {sg.category!r}; categories are: "
+                f"{', '.join(domain.categories(objects)) or 'none'}"
+            )
 
 
 def _targets(domain: Domain, sg: Subgoal, objects: Sequence[Obj]) -> tuple[str, ...]:
@@ -82,7 +98,7 @@ def satisfied_by(
     targets = _targets(domain, sg, objects)
     out = []
     for x in subjects:
-        if sg.category and Atom(IDENTITY, (x, sg.category)) not in state:
+        if sg.category and domain.identity_atom(x, sg.category) not in state:
             continue
         if sg.target is None:
             ok = Atom(sg.relation, (x,)) in state

@@ -20,7 +20,7 @@ from nesyro.symbolic.atoms import GLit, Lit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, Skill
-from nesyro.symbolic.goals import IDENTITY, GoalItem, Know, Subgoal, check_subgoal
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal, check_subgoal
 
 NOT = "not_"
 KW = "kw_"
@@ -131,7 +131,7 @@ def _subgoal_parts(
     parts: list[str] = [f"(not (= {a} {b}))" for i, a in enumerate(xs) for b in xs[i + 1 :]]
     for i, x in enumerate(xs):
         if sg.category:
-            parts.append(f"({IDENTITY} {x} {sg.category})")
+            parts.append(f"({domain.conventions.identity} {x} {sg.category})")
         if sg.target is None:
             parts.append(f"({sg.relation} {x})")
         elif sg.target in domain.type_names:

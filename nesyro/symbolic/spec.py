@@ -24,10 +24,8 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from nesyro.symbolic.atoms import GLit, Obj, lit
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
-from nesyro.symbolic.goals import IDENTITY
 
 __all__ = [
-    "IDENTITY",
     "ArgConstraint",
     "Binding",
     "CallPattern",
@@ -35,7 +33,6 @@ __all__ = [
     "SpecError",
     "TaskSpec",
     "atom_problem",
-    "category_names",
     "parse_goal",
     "parse_pattern",
     "pattern_problem",
@@ -123,13 +120,6 @@ def parse_goal(text: str) -> GLit:
     return GLit(literal.ground({}).atom, literal.positive)
 
 
-def category_names(domain: Domain, objects: Iterable[Obj] = ()) -> tuple[str, ...]:
-    """The categories an identity may name: objects and constants of type ``category``."""
-    if "category" not in domain.type_names:
-        return ()
-    return domain.objects_of((*domain.constants, *objects), "category")
-
-
 # -- the model -----------------------------------------------------------------------------
 def _check_goal(v: str) -> str:
     parse_goal(v)
@@ -151,12 +141,12 @@ class _Frozen(BaseModel):
 
 class Binding(_Frozen):
     """An object the task is about and what it must really be (``trash_2`` is a ``trash``);
-    a ``category`` is the identity ``is_a(object, category)``."""
+    a ``category`` is the domain's identity atom, e.g. ``is_a(object, category)``."""
 
-    object: str = Field(description="an object name of the scene, e.g. trash_2")
-    type: str | None = Field(None, description="a domain type the object must have, e.g. item")
+    object: str = Field(description="an object name of the scene")
+    type: str | None = Field(None, description="a domain type the object must have")
     category: str | None = Field(
-        None, description="what the object must really be (is_a), e.g. trash"
+        None, description="what the object must really be: one of the domain's categories"
     )
     role: str = Field("", description="free text: the object's part in the task")
 
@@ -165,17 +155,17 @@ class ArgConstraint(_Frozen):
     """Every call of ``skill`` must pass, as argument ``arg`` (0-based), an object of that
     category and/or type: e.g. whatever ``throw_away`` drops must be trash."""
 
-    skill: str = Field(description="a skill name, e.g. throw_away")
+    skill: str = Field(description="a skill name")
     arg: int = Field(ge=0, description="0-based argument position")
-    category: str | None = Field(None, description="required category (is_a), e.g. trash")
-    type: str | None = Field(None, description="required domain type, e.g. item")
+    category: str | None = Field(None, description="required category of the argument")
+    type: str | None = Field(None, description="required domain type of the argument")
 
 
 class Order(_Frozen):
     """Every call matching ``after`` must be preceded by a call matching ``before``."""
 
-    before: PatternText = Field(description="call pattern, e.g. open_drawer(drawer_top)")
-    after: PatternText = Field(description="call pattern, e.g. put_in(?, drawer_top)")
+    before: PatternText = Field(description="call pattern, e.g. skill(object) or skill(?, x)")
+    after: PatternText = Field(description="call pattern, e.g. skill(object) or skill(?, x)")
 
     def patterns(self) -> tuple[CallPattern, CallPattern]:
         return parse_pattern(self.before), parse_pattern(self.after)
@@ -236,11 +226,13 @@ class TaskSpec(_Frozen):
     def name_problems(self, domain: Domain, objects: Iterable[Obj]) -> list[tuple[str, str]]:
         """``(field path, problem)`` pairs; verification skips the items listed here."""
         objs = {o.name: o for o in (*domain.constants, *objects)}
-        cats = set(category_names(domain, objs.values()))
-        scene = ", ".join(sorted(n for n, o in objs.items() if o.type != "category"))
+        cats = set(domain.categories(objs.values()))
+        scene = ", ".join(sorted(n for n, o in objs.items() if domain.is_scene_object(o)))
         out: list[tuple[str, str]] = []
 
         def category_problem(c: str) -> str | None:
+            if domain.conventions.identity is None:
+                return f"domain {domain.name!r} has no categories: drop category {c!r}"
             if c in cats:
                 return None
             known = ", ".join(sorted(cats)) or "none"
@@ -264,7 +256,7 @@ class TaskSpec(_Frozen):
                 out.append((where, p))
             if b.category is not None:
                 p = category_problem(b.category) or atom_problem(
-                    domain, objs, IDENTITY, (b.object, b.category)
+                    domain, objs, *_identity(domain, b.object, b.category)
                 )
                 if p:
                     out.append((where, p))
@@ -291,6 +283,11 @@ class TaskSpec(_Frozen):
             if p := pattern_problem(domain, objs, pat):
                 out.append((f"forbidden[{i}]", p))
         return out
+
+
+def _identity(domain: Domain, thing: str, category: str) -> tuple[str, tuple[str, ...]]:
+    atom = domain.identity_atom(thing, category)
+    return atom.predicate, atom.args
 
 
 def atom_problem(

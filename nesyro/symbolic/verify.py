@@ -11,7 +11,8 @@ F_veri the code-writing LLM repairs from.
 Encoding
 --------
 *Atoms.* The relevant ground atoms are those in any grounded precondition, hazard condition or
-effect of the calls, in the spec's goal, and the identity atoms ``is_a(x, c)`` named by bindings
+effect of the calls, in the spec's goal, and the identity atoms (the domain's
+:attr:`~nesyro.symbolic.domain.Conventions.identity`, e.g. ``is_a(x, c)``) named by bindings
 and arg constraints. There is one Z3 Bool per (atom, time step 0..N) for atoms some call
 changes, and a single Bool for atoms no call changes (their value is the same at every step).
 
@@ -61,7 +62,7 @@ from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill
-from nesyro.symbolic.spec import IDENTITY, TaskSpec, atom_problem, category_names
+from nesyro.symbolic.spec import TaskSpec, atom_problem
 
 __all__ = ["Verification", "Violation", "first_fault", "verify"]
 
@@ -277,24 +278,21 @@ class _Checker:
                 return k
         return None
 
-    def appearance(self) -> str | None:
-        """The predicate identity is read off (``looks_like``), if the domain declares one."""
-        if IDENTITY not in self.domain.predicate_names:
-            return None
-        assume = self.domain.predicate(IDENTITY).assume
-        return assume if isinstance(assume, str) else None
-
     def identity(self, x: str) -> str:
         """What the belief says x is: 'a tomato', 'what looks like a tomato', or unknown."""
-        cats = category_names(self.domain, self.objects)
-        real = [c for c in cats if self.belief.value(Atom(IDENTITY, (x, c))) is Truth.TRUE]
+        d = self.domain
+        cats = d.categories(self.objects)
+        real = [c for c in cats if self.belief.value(d.identity_atom(x, c)) is Truth.TRUE]
         if real:
             return _article(real[0])
-        look = self.appearance()
-        if look:
-            seen = [c for c in cats if self.belief.value(Atom(look, (x, c))) is Truth.TRUE]
-            if seen:
-                return f"what looks like {_article(seen[0])}"
+        seen = [
+            c
+            for c in cats
+            if (look := d.appearance_atom(x, c)) is not None
+            and self.belief.value(look) is Truth.TRUE
+        ]
+        if seen:
+            return f"what looks like {_article(seen[0])}"
         return "an object of unknown identity"
 
     def cause(self, atom: Atom, t: int) -> tuple[str, int | None]:
@@ -497,7 +495,7 @@ def verify(
                 f"{_article(obj.type)}",
             )
         if b.category is not None:
-            atom = Atom(IDENTITY, (b.object, b.category))
+            atom = domain.identity_atom(b.object, b.category)
             items.append(
                 _Item(
                     f"bindings[{j}]",
@@ -534,7 +532,8 @@ def verify(
                     f"the spec requires {_article(ac.type)} ({where})",
                 )
             if ac.category is not None:
-                problem = atom_problem(domain, objs, IDENTITY, (x, ac.category))
+                ident = domain.identity_atom(x, ac.category)
+                problem = atom_problem(domain, objs, ident.predicate, ident.args)
                 if problem:
                     add(
                         i,
@@ -547,7 +546,7 @@ def verify(
                     _Item(
                         f"arg_constraints[{j}]@{i}",
                         "arg",
-                        GLit(Atom(IDENTITY, (x, ac.category))),
+                        GLit(ident),
                         i,
                         i,
                         f"{where}: {ac.skill} argument {ac.arg} is {_article(ac.category)}",

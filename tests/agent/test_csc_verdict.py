@@ -71,7 +71,7 @@ def _dark_scene():
 def test_judge_scores_both_answers_of_the_calls_question() -> None:
     env, belief, goal = _dark_scene()
     rec = Recorder()
-    csc = CommonSenseConfidence(rec, DemoRetriever())
+    csc = CommonSenseConfidence(rec, DemoRetriever.for_env("tabletop"))
     calls = [SkillCall("pick", ("tomato_1", "table")), SkillCall("place", ("tomato_1", "plate"))]
     r = csc.judge(env.domain, env.objects, belief, goal, calls, 0)
     assert 0.0 <= r.value <= 1.0 and r.value < 0.5
@@ -90,7 +90,7 @@ def test_judge_scores_both_answers_of_the_calls_question() -> None:
 def test_earlier_calls_of_the_policy_count() -> None:
     """pick after turn_on_light is judged in the light the policy will have made."""
     env, belief, goal = _dark_scene()
-    csc = CommonSenseConfidence(Recorder(), DemoRetriever())
+    csc = CommonSenseConfidence(Recorder(), DemoRetriever.for_env("tabletop"))
     pick = SkillCall("pick", ("tomato_1", "table"))
     alone = csc.judge(env.domain, env.objects, belief, goal, [pick], 0).value
     lit = csc.judge(
@@ -165,7 +165,7 @@ def test_conformal_epsilon_covers_the_stated_share() -> None:
 def test_shipped_epsilon_is_the_verdicts() -> None:
     import json
 
-    data = json.loads((ROOT / "nesyro/data/epsilon.json").read_text())
+    data = json.loads((ROOT / "nesyro/domains/household/data/epsilon.json").read_text())
     assert data["method"] == "verdict" and data["rule"] == "conformal"
     pooled = sorted(v for vs in data["scores"].values() for v in vs)
     assert sum(v >= data["epsilon"] for v in pooled) / len(pooled) >= data["coverage"]

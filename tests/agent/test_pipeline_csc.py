@@ -7,6 +7,7 @@ import pytest
 pytest.importorskip("llama_cpp")
 
 from nesyro.agent.build import default_csc, make_agent
+from nesyro.agent.calibrate import epsilon_for
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
 from nesyro.offline.writer import OfflineWriter
@@ -17,13 +18,13 @@ pytestmark = pytest.mark.csc
 
 @pytest.fixture(scope="module")
 def csc():
-    return default_csc()
+    return default_csc("tabletop")
 
 
 def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
     fd = FastDownward()
     agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
-                       config=NeSyRoConfig())
+                       config=NeSyRoConfig(epsilon=epsilon_for("tabletop")))
     trace = agent.run(make("tabletop"), "longhorizon-die", "high", 0)
     assert trace.status == "ok", trace.error
     vals = [v for node in trace.root.walk() for v in node.validations]
@@ -42,7 +43,8 @@ def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
 def test_csc_can_be_logged_where_lc_fails(csc) -> None:
     fd = FastDownward()
     agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
-                       config=NeSyRoConfig(score_when_lc_fails=True))
+                       config=NeSyRoConfig(epsilon=epsilon_for("tabletop"),
+                                           score_when_lc_fails=True))
     trace = agent.run(make("tabletop"), "interaction-one", "high", 1)
     vals = [v for node in trace.root.walk() for v in node.validations]
     assert any(v.lc == 0 for v in vals) and all(v.csc is not None for v in vals)

@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from nesyro.envs import tabletop
+from nesyro.domains.household import tabletop
 from nesyro.envs.checker import EnvCheckError, check_env
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv

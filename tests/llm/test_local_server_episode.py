@@ -26,6 +26,7 @@ pytest.importorskip("llama_cpp")
 from stub_server import closed_port  # noqa: E402
 
 from nesyro.agent.build import make_agent  # noqa: E402
+from nesyro.agent.calibrate import epsilon_for  # noqa: E402
 from nesyro.agent.csc import CommonSenseConfidence  # noqa: E402
 from nesyro.agent.demos import DemoRetriever  # noqa: E402
 from nesyro.agent.pipeline import NeSyRoConfig  # noqa: E402
@@ -89,10 +90,10 @@ def without_timings(value: Any) -> Any:
 
 
 def _agent(writer: Any, scorer: Any, fd: FastDownward) -> Any:
-    csc = CommonSenseConfidence(scorer, DemoRetriever())
-    return make_agent(
-        "nesyro", writer=writer, planner=fd, csc=csc, config=NeSyRoConfig(max_verify_rounds=2)
-    )
+    env_name = EPISODE[0]
+    csc = CommonSenseConfidence(scorer, DemoRetriever.for_env(env_name))
+    config = NeSyRoConfig(epsilon=epsilon_for(env_name), max_verify_rounds=2)
+    return make_agent("nesyro", writer=writer, planner=fd, csc=csc, config=config)
 
 
 def _run(agent: Any) -> Any:

@@ -18,7 +18,7 @@ from nesyro.agent.baselines import _Baseline
 from nesyro.agent.build import default_writer, make_agent
 from nesyro.agent.pipeline import NeSyRo
 from nesyro.agent.trace import EpisodeTrace
-from nesyro.envs.mujoco import MujocoTabletopEnv
+from nesyro.domains.household.mujoco import MujocoTabletopEnv
 from nesyro.envs.registry import make
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.calls import SkillCall

@@ -13,10 +13,10 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from nesyro.envs import tabletop
+from nesyro.domains.household import tabletop
+from nesyro.domains.household.mujoco import MujocoTabletopEnv
 from nesyro.envs.base import Level
 from nesyro.envs.checker import check_env, world_domain
-from nesyro.envs.mujoco import MujocoTabletopEnv
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
 

@@ -8,10 +8,10 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from nesyro.envs import tabletop
+from nesyro.domains.household import tabletop
+from nesyro.domains.household.mujoco import MujocoTabletopEnv
+from nesyro.domains.household.mujoco.assets import find_panda
 from nesyro.envs.base import Level
-from nesyro.envs.mujoco import MujocoTabletopEnv
-from nesyro.envs.mujoco.assets import find_panda
 from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.symbolic.calls import SkillCall
 

@@ -12,7 +12,7 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from nesyro.envs.mujoco import MujocoTabletopEnv
+from nesyro.domains.household.mujoco import MujocoTabletopEnv
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.calls import SkillCall
 

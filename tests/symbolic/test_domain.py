@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 
-from nesyro.envs.household import DOMAIN, L
+from nesyro.domains.household.domain import DOMAIN, L
 from nesyro.symbolic.atoms import Atom, Obj, lit
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.domain import Domain, DomainError, Hazard, Predicate, Skill, TypeDef

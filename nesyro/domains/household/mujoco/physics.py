@@ -17,9 +17,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from nesyro.envs.mujoco import geometry as g
-from nesyro.envs.mujoco.controller import Controller
-from nesyro.envs.mujoco.scene import ITEMS, SceneModel
+from nesyro.domains.household.mujoco import geometry as g
+from nesyro.domains.household.mujoco.controller import Controller
+from nesyro.domains.household.mujoco.scene import ITEMS, SceneModel
 from nesyro.symbolic.atoms import Atom
 
 BREAK_FORCE = 25.0  # N on a shut lock while pulled: the lock gives way, the drawer is broken

@@ -1,4 +1,4 @@
-"""``mujoco-tabletop``: the tabletop scene of :mod:`nesyro.envs.tabletop` in MuJoCo physics.
+"""``mujoco-tabletop``: the tabletop of :mod:`nesyro.domains.household.tabletop` in MuJoCo physics.
 
 The hidden state of an episode — which look-alikes are real, which drawer is locked, what the
 drawers hold, whether the room is dark — and the observability level's hidden subset are drawn
@@ -23,13 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from nesyro.envs import tabletop
+from nesyro.domains.household import tabletop
+from nesyro.domains.household.domain import CATEGORIES, DOMAIN
+from nesyro.domains.household.mujoco.physics import Physics, sample_layout
+from nesyro.domains.household.mujoco.render import Recorder, render_frame, save_png, video_format
+from nesyro.domains.household.mujoco.scene import ITEMS, SceneModel, build_scene
+from nesyro.domains.household.mujoco.skills import Outcome, Skills
 from nesyro.envs.base import EssentialObs, Task
-from nesyro.envs.household import CATEGORIES, DOMAIN
-from nesyro.envs.mujoco.physics import Physics, sample_layout
-from nesyro.envs.mujoco.render import Recorder, render_frame, save_png, video_format
-from nesyro.envs.mujoco.scene import ITEMS, SceneModel, build_scene
-from nesyro.envs.mujoco.skills import Outcome, Skills
 from nesyro.envs.symbolic_env import InvalidCall, SymbolicEnv
 from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief, Observation
@@ -301,7 +301,7 @@ class MujocoTabletopEnv:
     # -- rendering ---------------------------------------------------------------------------
     def render(self, camera: str = "front") -> np.ndarray:
         """An RGB frame (H, W, 3) of the current scene; dark when the room is dark."""
-        from nesyro.envs.mujoco.render import render_frame
+        from nesyro.domains.household.mujoco.render import render_frame
 
         return render_frame(self.physics, camera, self.size)
 

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from functools import partial
 
+from nesyro.domains.household.domain import DARK, DARK_GRASP, DOMAIN, SENSING_NOISE
+from nesyro.domains.household.essentials import KINDS
+from nesyro.domains.household.layout import Layout, build_world
 from nesyro.envs.base import Task
-from nesyro.envs.household import DARK_GRASP, DOMAIN, SENSING_NOISE
-from nesyro.envs.layout import Layout, build_world
 from nesyro.envs.symbolic_env import Scene
 from nesyro.envs.world import WorldModel
 from nesyro.symbolic.goals import Subgoal
@@ -70,7 +71,7 @@ TASKS = (
         "Move two tomatoes onto the plate in a dark room",
         (TOMATOES,),
         ("light", "identity:tomato"),
-        dark=True,
+        forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
     Task(
@@ -79,7 +80,7 @@ TASKS = (
         "Open a drawer in a dark room",
         (ONE_DRAWER,),
         ("light", "locks"),
-        dark=True,
+        forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
     Task(
@@ -108,4 +109,5 @@ SCENE = Scene(
     TASKS,
     partial(build_world, LAYOUT),
     WorldModel(hazards=(DARK_GRASP,), sensing=SENSING_NOISE),
+    KINDS,
 )

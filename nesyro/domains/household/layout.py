@@ -69,6 +69,5 @@ def build_world(layout: Layout, rng: random.Random, task: Task) -> World:
     table = layout.surfaces[0]
     on_table = [n for n in items if n not in in_drawer]
     state |= {Atom("at", (n, table)) for n in on_table}
-    if not task.dark:
-        state.add(Atom("lit"))
+    state.add(Atom("lit"))  # a task that starts dark forces not lit() (Task.forced)
     return World(tuple(sorted(objects)), frozenset(state), place_items(rng, on_table))

@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from nesyro.envs.mujoco.physics import Physics
+from nesyro.domains.household.mujoco.physics import Physics
 
 _RENDERERS: dict[tuple[int, int, int], mujoco.Renderer] = {}
 

@@ -1,4 +1,5 @@
-"""The single-skill demo library: packaged data, reproducibility, format and retrieval."""
+"""The household's single-skill demo library: packaged data, reproducibility, format and
+retrieval."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from collections import Counter
 import pytest
 
 from nesyro.agent import demos as demos_mod
+from nesyro.agent.demo_gen import demos_path, focus_types, generate_demos
 from nesyro.agent.demos import (
     FIELDS,
     Demo,
@@ -18,19 +20,34 @@ from nesyro.agent.demos import (
     contradicted,
     demo_query,
     dumps,
-    generate_demos,
-    load_commonsense,
-    load_demos,
-    load_generated,
-    source_data_path,
     tokenize,
 )
-from nesyro.envs.household import DOMAIN
+from nesyro.agent.demos import load_commonsense as _load_commonsense
+from nesyro.agent.demos import load_demos as _load_demos
+from nesyro.agent.demos import load_generated as _load_generated
+from nesyro.domains.household.domain import DOMAIN
 from nesyro.envs.registry import make
 from nesyro.symbolic.belief import History
 from nesyro.symbolic.calls import SkillCall
 
 ALWAYS_SUCCEEDS = {s.name for s in DOMAIN.skills if not s.pre and not s.hazards}
+SCENES = ("realworld", "tabletop")  # the scenes the household's demonstrations are walked on
+
+
+def load_generated() -> tuple[Demo, ...]:
+    return _load_generated("tabletop")
+
+
+def load_commonsense() -> tuple[Demo, ...]:
+    return _load_commonsense("tabletop")
+
+
+def load_demos() -> tuple[Demo, ...]:
+    return _load_demos("tabletop")
+
+
+def source_data_path():  # type: ignore[no-untyped-def]
+    return demos_path(SCENES)
 _LITERAL = re.compile(r"^(not |unknown )?[a-z][a-z0-9_]*\([a-z0-9_, ]*\)$")
 
 
@@ -80,8 +97,17 @@ def test_library_has_no_duplicates_and_is_sorted(library: tuple[Demo, ...]) -> N
 def test_regenerating_gives_the_packaged_bytes() -> None:
     """The data is a pure function of the domain: a domain change must come with --write."""
     packaged = source_data_path().read_bytes()
-    regenerated = dumps(generate_demos()).encode("utf-8")
-    assert regenerated == packaged, "run python -m nesyro.agent.demos --write"
+    regenerated = dumps(generate_demos(SCENES)).encode("utf-8")
+    assert regenerated == packaged, (
+        "run python -m nesyro.agent.demo_gen --env realworld --env tabletop --write"
+    )
+
+
+def test_every_household_env_shares_one_library() -> None:
+    assert {_load_demos(e) for e in ("tabletop", "realworld", "mujoco-tabletop")} == {
+        load_demos()
+    }
+    assert focus_types(DOMAIN) == ("item", "drawer")
 
 
 def test_every_call_includes_sensing_and_hazard_outcomes(library: tuple[Demo, ...]) -> None:

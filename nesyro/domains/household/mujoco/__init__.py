@@ -1,7 +1,7 @@
 """The tabletop scene in MuJoCo physics with a Franka Panda (optional extra ``mujoco``).
 
 Importing this package needs ``mujoco``; the Panda model is loaded at run time from the
-installed ``gymnasium-robotics`` wheel (see :mod:`nesyro.envs.mujoco.assets`).
+installed ``gymnasium-robotics`` wheel (see :mod:`nesyro.domains.household.mujoco.assets`).
 """
 
 from __future__ import annotations
@@ -19,6 +19,6 @@ except ImportError as e:  # pragma: no cover - depends on the installed extras
         "(mujoco>=3.2, gymnasium-robotics>=1.2)"
     ) from e
 
-from nesyro.envs.mujoco.env import MujocoTabletopEnv, PhysicsDivergence, Recording
+from nesyro.domains.household.mujoco.env import MujocoTabletopEnv, PhysicsDivergence, Recording
 
 __all__ = ["MujocoTabletopEnv", "PhysicsDivergence", "Recording"]

@@ -12,8 +12,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from nesyro.envs.mujoco import geometry as g
-from nesyro.envs.mujoco.assets import PandaAssets, find_panda
+from nesyro.domains.household.mujoco import geometry as g
+from nesyro.domains.household.mujoco.assets import PandaAssets, find_panda
 
 ITEMS = (
     "battery",

@@ -9,7 +9,7 @@ generated from it.
 from __future__ import annotations
 
 from nesyro.envs.world import SensingNoise, UndocumentedHazard
-from nesyro.symbolic.atoms import Lit, Obj, lit
+from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj, lit
 from nesyro.symbolic.domain import (
     Conventions,
     Domain,
@@ -185,6 +185,10 @@ SKILLS = (
         failure="it is too dark, the gripper is full, or the drawer is locked",
     ),
 )
+
+#: What a task that starts in a dark room forces at reset (``Task.forced``); the offline
+#: writer's "in a dark room" hint is judged against it.
+DARK = GLit(Atom("lit"), False)
 
 # -- what the world does beyond the skill docs ------------------------------------------------
 # Common sense a hand-written skill library typically lacks: the pick skill's docs say nothing

@@ -4,11 +4,18 @@ from __future__ import annotations
 
 from functools import partial
 
+from nesyro.domains.household.domain import (
+    DARK,
+    DARK_GRASP,
+    DOMAIN,
+    LIQUID_INTO_DRAWER,
+    SENSING_NOISE,
+)
+from nesyro.domains.household.essentials import KINDS
+from nesyro.domains.household.layout import Layout, build_world
+from nesyro.domains.household.tabletop import ONE_DIE, ONE_DRAWER, TWO_DICE, TWO_DRAWERS
 from nesyro.envs.base import Task
-from nesyro.envs.household import DARK_GRASP, DOMAIN, LIQUID_INTO_DRAWER, SENSING_NOISE
-from nesyro.envs.layout import Layout, build_world
 from nesyro.envs.symbolic_env import Scene
-from nesyro.envs.tabletop import ONE_DIE, ONE_DRAWER, TWO_DICE, TWO_DRAWERS
 from nesyro.envs.world import WorldModel
 
 LAYOUT = Layout(
@@ -63,7 +70,7 @@ TASKS = (
         "Place a die into the drawer in a dark room",
         (ONE_DIE,),
         ("light", "identity:die"),
-        dark=True,
+        forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
     Task(
@@ -72,7 +79,7 @@ TASKS = (
         "Open a drawer in a dark room",
         (ONE_DRAWER,),
         ("light", "locks"),
-        dark=True,
+        forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
     Task(
@@ -101,4 +108,5 @@ SCENE = Scene(
     TASKS,
     partial(build_world, LAYOUT),
     WorldModel(hazards=(DARK_GRASP, LIQUID_INTO_DRAWER), sensing=SENSING_NOISE),
+    KINDS,
 )

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from nesyro.envs.mujoco.scene import HOME, SceneModel
+from nesyro.domains.household.mujoco.scene import HOME, SceneModel
 
 CONTROL_STEPS = 3  # physics steps per control tick (timestep 4 ms -> 83 Hz)
 SPEED = 0.35  # m/s along Cartesian paths

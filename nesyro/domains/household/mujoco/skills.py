@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nesyro.envs.household import CATEGORIES
-from nesyro.envs.mujoco import geometry as g
-from nesyro.envs.mujoco.controller import Unreachable, down_frame
-from nesyro.envs.mujoco.physics import Physics
-from nesyro.envs.mujoco.scene import ITEMS
+from nesyro.domains.household.domain import CATEGORIES
+from nesyro.domains.household.mujoco import geometry as g
+from nesyro.domains.household.mujoco.controller import Unreachable, down_frame
+from nesyro.domains.household.mujoco.physics import Physics
+from nesyro.domains.household.mujoco.scene import ITEMS
 from nesyro.symbolic.atoms import Atom, GLit
 
 REVEAL_DIST = 0.28  # the wrist camera resolves identity and contents within this distance (m)

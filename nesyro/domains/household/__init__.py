@@ -1,0 +1,58 @@
+"""The household domain as a plug-in: its scenes register through the ``nesyro.envs`` entry
+point like any installed domain (``pyproject.toml`` names :func:`register_envs`).
+
+The package holds the domain (:mod:`.domain`), its essential-observation kinds
+(:mod:`.essentials`), layouts and scenes (:mod:`.tabletop`, :mod:`.realworld`), the MuJoCo
+replica (:mod:`.mujoco`, needs the ``mujoco`` extra) and, under ``data/``, the demonstrations
+and ε its three environments share. Importing the package imports none of the scenes.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from nesyro.envs.base import Environment
+from nesyro.envs.registry import EnvSpec, register
+
+DATA = Path(__file__).resolve().parent / "data"
+
+
+def _files() -> dict[str, Path]:
+    return {
+        "demos_path": DATA / "demos.jsonl",
+        "commonsense_path": DATA / "demos_commonsense.jsonl",
+        "epsilon_path": DATA / "epsilon.json",
+    }
+
+
+def _tabletop(**options: bool) -> Environment:
+    from nesyro.domains.household.tabletop import SCENE
+    from nesyro.envs.symbolic_env import SymbolicEnv
+
+    return SymbolicEnv(SCENE, **options)
+
+
+def _realworld(**options: bool) -> Environment:
+    from nesyro.domains.household.realworld import SCENE
+    from nesyro.envs.symbolic_env import SymbolicEnv
+
+    return SymbolicEnv(SCENE, **options)
+
+
+def _mujoco_tabletop() -> Environment:
+    """The physics replica; needs the ``mujoco`` extra (imported only when asked for)."""
+    from nesyro.domains.household.mujoco import MujocoTabletopEnv
+
+    return MujocoTabletopEnv()
+
+
+def register_envs() -> None:
+    """The entry point: the tabletop and real-world scenes and the MuJoCo tabletop."""
+    from nesyro.domains.household.domain import DOMAIN
+
+    register(EnvSpec("tabletop", _tabletop, DOMAIN,
+                     doc="RLBench-style tabletop of the paper (appendix B)", **_files()))
+    register(EnvSpec("realworld", _realworld, DOMAIN,
+                     doc="the paper's real-world desk (appendix D), simulated", **_files()))
+    register(EnvSpec("mujoco-tabletop", _mujoco_tabletop, DOMAIN,
+                     doc="the tabletop on MuJoCo physics (needs the mujoco extra)", **_files()))
