@@ -60,7 +60,7 @@ def test_an_installed_distribution_adds_its_envs(
     assert "crates" in names()
     assert "tabletop" in names()  # the built-ins still come through their own entry point
     env = make("crates")
-    obs, instruction, info_ = env.reset(0, {"task": "shelve-fruit", "level": "high"})
+    _, instruction, info_ = env.reset(0, {"task": "shelve-fruit", "level": "high"})
     assert instruction == "Put a fruit crate on the shelf"
     assert info_["essential"] == ["identity of crate_1", "identity of crate_2"]
     sys.modules.pop("crate_plugin", None)
@@ -101,7 +101,7 @@ def test_a_broken_plugin_is_one_line_and_the_others_load(
 
 def test_unknown_names_and_bad_specs_are_one_line_errors(fresh_registry: None) -> None:
     register(EnvSpec("only", lambda: None, spec_domain()))
-    with pytest.raises(ValueError, match="unknown environment 'nope'; available: .*only"):
+    with pytest.raises(ValueError, match=r"unknown environment .nope.; available: .*only"):
         make("nope")
     with pytest.raises(TypeError, match="takes an EnvSpec"):
         register("tabletop")  # type: ignore[arg-type]
