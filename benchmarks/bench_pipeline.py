@@ -69,7 +69,7 @@ from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, Skill
-from nesyro.symbolic.goals import IDENTITY, Subgoal, satisfied_by
+from nesyro.symbolic.goals import Subgoal, satisfied_by
 from nesyro.symbolic.pddl import GOAL_ACTION, planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound
 
@@ -227,7 +227,7 @@ def sensing_actions(
         if step[0] == GOAL_ACTION:
             for sg, xs in witnesses(goal, step[1:]):
                 if sg.category:
-                    needed |= {Atom(IDENTITY, (x, sg.category)) for x in xs}
+                    needed |= {domain.identity_atom(x, sg.category) for x in xs}
             continue
         ground = domain.ground(step[0], step[1:], objects)
         needed |= {

@@ -278,7 +278,7 @@ def run_sweep(
     tasks; ``address`` joins a running cluster, else a local instance is started) or
     ``serial`` (in this process, for debugging). ``retry_errors`` drops stored error rows of
     these keys first, so they run again. Raises :class:`SweepError` when workers cannot be
-    set up or die; the rows stored until then stay.
+    set up or crash; the rows stored until then stay.
 
     A row's identity is its key plus the writer and CSC model names; ε and the fault rate are
     not part of it (unless the writer's name records them), so sweep each ε, fault rate or

@@ -17,10 +17,6 @@ from itertools import combinations
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.domain import Domain, DomainError
 
-#: Household's identity predicate, kept only until nesyro.offline reads
-#: ``domain.conventions.identity``; generic code must not use it.
-IDENTITY = "is_a"
-
 
 @dataclass(frozen=True)
 class Subgoal:
