@@ -1,16 +1,17 @@
 """The package's import graph, read from the source with ``ast`` (nothing is imported): no
 import circles, and the layers the architecture promises.
 
-Two graphs are built over every module under ``nesyro/``:
+Every import of every module under ``nesyro/`` is read as one of three kinds:
 
-* the *runtime* graph: imports that run when a module is imported — module level, inside
-  top-level ``if``/``try``/``with`` blocks and class bodies, but not under
-  ``if TYPE_CHECKING:`` and not inside functions. Importing ``a.b.c`` also runs ``a`` and
+* *runtime*: it runs when the module is imported — module level, inside top-level
+  ``if``/``try``/``with`` blocks and class bodies. Importing ``a.b.c`` also runs ``a`` and
   ``a.b``, so those packages are edges too (except the importer's own packages, which are
-  already being imported). A circle here can break an import order.
-* the *full* graph: the runtime graph plus imports inside functions (lazy ones) and under
-  ``TYPE_CHECKING``. A lazy import still is a dependency, so the layer rules use this one,
-  and the core (``nesyro.symbolic``, ``nesyro.policy``) must be free of circles in it too.
+  already being imported). A circle of these can break an import order.
+* *lazy*: inside a function. It hides a circle from the import order, not from the design,
+  so the strict circle check counts these too.
+* *typing*: under ``if TYPE_CHECKING:``. Never run; a circle closed only by annotations costs
+  nothing, so the circle checks leave these out, but a dependency is a dependency: the layer
+  rules count all three kinds.
 
 ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to ``pkg``.
 Imports by string (``importlib``, entry points) are not seen: they are how plug-ins are
@@ -48,10 +49,14 @@ class Module:
 
 @dataclass
 class Imports:
-    """The nesyro modules one module imports, split by when they are imported."""
+    """The nesyro modules one module imports, by kind (see the module docstring)."""
 
     runtime: set[str] = field(default_factory=set)
     lazy: set[str] = field(default_factory=set)
+    typing: set[str] = field(default_factory=set)
+
+    def all(self) -> set[str]:
+        return self.runtime | self.lazy | self.typing
 
 
 def modules(package: Path = PACKAGE) -> dict[str, Module]:
@@ -73,27 +78,30 @@ def _is_type_checking(test: ast.expr) -> bool:
     )
 
 
-def _imports(tree: ast.Module) -> Iterator[tuple[ast.Import | ast.ImportFrom, bool]]:
-    """Every import statement with whether it runs at import time."""
+Kind = str  # "runtime" | "lazy" | "typing"
 
-    def walk(nodes: Iterable[ast.stmt], runtime: bool) -> Iterator[tuple[ast.stmt, bool]]:
+
+def _imports(tree: ast.Module) -> Iterator[tuple[ast.Import | ast.ImportFrom, Kind]]:
+    """Every import statement with its kind."""
+
+    def walk(nodes: Iterable[ast.stmt], kind: Kind) -> Iterator[tuple[ast.stmt, Kind]]:
         for node in nodes:
             if isinstance(node, ast.Import | ast.ImportFrom):
-                yield node, runtime
+                yield node, kind
             elif isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
-                yield from walk(node.body, False)
-            elif isinstance(node, ast.If):
-                yield from walk(node.body, runtime and not _is_type_checking(node.test))
-                yield from walk(node.orelse, runtime)
-            else:  # class bodies, loops, with, try, match: run when the module runs
+                yield from walk(node.body, "typing" if kind == "typing" else "lazy")
+            elif isinstance(node, ast.If) and _is_type_checking(node.test):
+                yield from walk(node.body, "typing")
+                yield from walk(node.orelse, kind)
+            else:  # class bodies, if, loops, with, try, match: run when their block runs
                 for name in ("body", "orelse", "finalbody"):
-                    yield from walk(getattr(node, name, None) or [], runtime)
+                    yield from walk(getattr(node, name, None) or [], kind)
                 for inner in (*getattr(node, "handlers", ()), *getattr(node, "cases", ())):
-                    yield from walk(inner.body, runtime)
+                    yield from walk(inner.body, kind)
 
-    for node, runtime in walk(tree.body, True):
+    for node, kind in walk(tree.body, "runtime"):
         assert isinstance(node, ast.Import | ast.ImportFrom)
-        yield node, runtime
+        yield node, kind
 
 
 def _ancestors(name: str) -> list[str]:
@@ -137,23 +145,25 @@ def import_table(package: Path = PACKAGE) -> dict[str, Imports]:
     for name, module in known.items():
         tree = ast.parse(module.path.read_text(encoding="utf-8"), str(module.path))
         entry = Imports()
-        for node, runtime in _imports(tree):
-            (entry.runtime if runtime else entry.lazy).update(resolve(module, node, known))
+        for node, kind in _imports(tree):
+            getattr(entry, kind).update(resolve(module, node, known))
         entry.lazy -= entry.runtime
+        entry.typing -= entry.runtime | entry.lazy
         table[name] = entry
     return table
 
 
-def graphs(package: Path = PACKAGE) -> tuple[Graph, Graph]:
-    """(runtime graph, full graph), without the pending edges."""
+def graphs(package: Path = PACKAGE) -> tuple[Graph, Graph, Graph]:
+    """(runtime, runtime + lazy, every import), each without the pending edges."""
     table = import_table(package)
 
     def keep(src: str, targets: Iterable[str]) -> frozenset[str]:
         return frozenset(t for t in targets if (src, t) not in PENDING)
 
     runtime = {m: keep(m, i.runtime) for m, i in table.items()}
-    full = {m: keep(m, i.runtime | i.lazy) for m, i in table.items()}
-    return runtime, full
+    code = {m: keep(m, i.runtime | i.lazy) for m, i in table.items()}
+    full = {m: keep(m, i.all()) for m, i in table.items()}
+    return runtime, code, full
 
 
 def cycles(graph: Graph) -> list[list[str]]:
@@ -249,7 +259,7 @@ def violations(graph: Graph, sources: Iterable[str], forbidden: Iterable[str]) -
     ]
 
 
-RUNTIME, FULL = graphs()
+RUNTIME, CODE, FULL = graphs()
 CORE = ("nesyro.symbolic", "nesyro.policy")
 HOUSEHOLD = "nesyro.domains.household"
 ABOVE_CORE = tuple(
@@ -278,7 +288,8 @@ def test_the_reader_finds_circles_and_resolves_every_import_form(tmp_path: Path)
     assert table["nesyro.a"].runtime == {"nesyro.a.x"}
     assert table["nesyro.a.x"].runtime == {"nesyro.a.y"}
     assert table["nesyro.a.y"].runtime == {"nesyro.b"}
-    assert table["nesyro.a.y"].lazy == {"nesyro.c", "nesyro.a.x"}
+    assert table["nesyro.a.y"].lazy == {"nesyro.a.x"}
+    assert table["nesyro.a.y"].typing == {"nesyro.c"}
     assert table["nesyro.b"].runtime == {"nesyro.a", "nesyro.a.x"}
     assert table["nesyro.c"].runtime == {"nesyro.b"}
     runtime = {m: frozenset(i.runtime) for m, i in table.items()}
@@ -288,6 +299,18 @@ def test_the_reader_finds_circles_and_resolves_every_import_form(tmp_path: Path)
     assert circle[0] == circle[-1] == "nesyro.a"
     assert set(circle) == {"nesyro.a", "nesyro.a.x", "nesyro.a.y", "nesyro.b"}
     assert cycles({"p": frozenset({"q"}), "q": frozenset()}) == []
+
+
+def test_a_layer_rule_names_each_offending_edge() -> None:
+    graph = {
+        "nesyro.symbolic.x": frozenset({"nesyro.envs.y", "nesyro.symbolic.z"}),
+        "nesyro.domains.household.a": frozenset({"nesyro.domains.household.b"}),
+        "nesyro.envs.y": frozenset({"nesyro.domains.household.a"}),
+    }
+    assert violations(graph, CORE, ABOVE_CORE) == ["nesyro.symbolic.x -> nesyro.envs.y"]
+    assert violations(graph, ["nesyro"], [HOUSEHOLD]) == [
+        "nesyro.envs.y -> nesyro.domains.household.a"
+    ]
 
 
 def test_the_package_is_read_whole() -> None:
@@ -305,24 +328,60 @@ def test_no_import_circle() -> None:
 def test_no_circle_even_through_lazy_imports() -> None:
     """A lazy import that closes a circle hides it from the import order, not from the
     design: modules that need each other are one module, or want a third below both."""
-    found = cycles(FULL)
+    found = cycles(CODE)
     assert not found, "import circles (lazy imports included):\n" + _show(found)
 
 
 # -- layers --------------------------------------------------------------------------------
-def test_the_core_imports_no_layer_above_it() -> None:
-    bad = violations(FULL, CORE, ABOVE_CORE)
-    assert not bad, "the core imports upwards:\n" + "\n".join(bad)
+#: (modules, what they must not import, why). Every import kind counts (lazy, typing too).
+LAYERS = [
+    pytest.param(
+        CORE,
+        ABOVE_CORE,
+        "the core (symbolic reasoning, policy code) stands on nothing above it",
+        id="core",
+    ),
+    pytest.param(
+        ("nesyro",),
+        (HOUSEHOLD,),
+        "a domain is a plug-in: only the household package itself names it (the rest finds "
+        "it through its entry point)",
+        id="household-is-a-plug-in",
+    ),
+    pytest.param(
+        ("nesyro.llm",),
+        ("nesyro.agent", "nesyro.bench", "nesyro.cli"),
+        "model backends serve the agent, they do not drive it",
+        id="llm",
+    ),
+    pytest.param(
+        ("nesyro.offline",),
+        ("nesyro.llm", "nesyro.agent", "nesyro.bench", "nesyro.cli", "nesyro.domains"),
+        "the offline writer is a writer like the LLM one, for any domain: it knows the "
+        "writer protocol, not the LLM layer or a particular domain",
+        id="offline",
+    ),
+    pytest.param(
+        ("nesyro.envs",),
+        (
+            "nesyro.agent",
+            "nesyro.llm",
+            "nesyro.offline",
+            "nesyro.bench",
+            "nesyro.cli",
+            "nesyro.domains",
+            "nesyro.view",
+        ),
+        "the generic environment layer knows domains only through the symbolic model",
+        id="envs",
+    ),
+]
 
 
-def test_only_the_household_domain_imports_itself() -> None:
-    bad = violations(FULL, ["nesyro"], [HOUSEHOLD])
-    assert not bad, "generic code imports the household domain:\n" + "\n".join(bad)
-
-
-def test_llm_imports_no_agent_bench_or_cli() -> None:
-    bad = violations(FULL, ["nesyro.llm"], ["nesyro.agent", "nesyro.bench", "nesyro.cli"])
-    assert not bad, "nesyro.llm imports upwards:\n" + "\n".join(bad)
+@pytest.mark.parametrize(("sources", "forbidden", "why"), LAYERS)
+def test_layers(sources: tuple[str, ...], forbidden: tuple[str, ...], why: str) -> None:
+    bad = violations(FULL, sources, forbidden)
+    assert not bad, f"{why}; but:\n" + "\n".join(bad)
 
 
 @pytest.mark.parametrize(
@@ -338,4 +397,4 @@ def test_pending_edge_is_gone(edge: tuple[str, str], owner: str) -> None:
     """An edge another helper's move will remove; passes (XPASS) once it is gone."""
     src, dst = edge
     table = import_table()
-    assert dst not in table[src].runtime | table[src].lazy, f"{src} -> {dst} ({owner})"
+    assert dst not in table[src].all(), f"{src} -> {dst} ({owner})"
