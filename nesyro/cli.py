@@ -492,6 +492,52 @@ def calibrate_cmd(
     err.print(f"written to {path}")
 
 
+@app.command("export-pddl")
+def export_pddl_cmd(
+    env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
+    task: Annotated[
+        str | None, typer.Option(help="also write this task's episode problem (id or instruction)")
+    ] = None,
+    level: Annotated[str, typer.Option(help="high, low, stochastic or complete")] = "high",
+    seed: Annotated[int, typer.Option(help="episode seed")] = 0,
+    output: Annotated[
+        str | None, typer.Option("--output", "-o", help="directory (default: ./<env>-pddl)")
+    ] = None,
+) -> None:
+    """Write the documented domain as PDDL + TOML annotations (what `nesyro.domains.from_pddl`
+    reads back) and, with --task, the episode's planning problem as the robot knows it."""
+    from pathlib import Path
+
+    from nesyro.domains.pddl_io import to_annotations, to_pddl
+    from nesyro.envs.base import Level
+    from nesyro.envs.registry import make
+    from nesyro.symbolic.belief import Belief
+    from nesyro.symbolic.pddl import planning_task
+
+    try:
+        environment = make(env)
+        files = {"domain.pddl": to_pddl(environment.domain),
+                 "annotations.toml": to_annotations(environment.domain)}
+        if task is not None:
+            obs, _, info = environment.reset(seed, {"task": task, "level": Level.parse(level)})
+            # K0-compiled over knowledge (p, not_p, kw_p): unknown atoms stay unknown
+            files["knowledge-domain.pddl"], files["problem.pddl"] = planning_task(
+                environment.domain, environment.objects, Belief().update(obs),
+                environment.current_task.goal, name=f"{info['task']}-{info['level']}-{seed}",
+            )
+        directory = Path(output or f"{env}-pddl")
+        directory.mkdir(parents=True, exist_ok=True)
+        for name, text in files.items():
+            (directory / name).write_text(text, encoding="utf-8")
+    except (ValueError, OSError) as e:
+        _fail(str(e))
+        return
+    out.print(f"wrote {', '.join(files)} to {directory}", highlight=False)
+    if task is not None:
+        out.print("problem.pddl is written against knowledge-domain.pddl (known true/false/"
+                  "whether per atom), the task nesyro's planner solves", highlight=False)
+
+
 def _register_bench() -> None:
     from nesyro.bench.commands import bench_cmd, report_cmd
 
