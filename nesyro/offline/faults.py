@@ -32,11 +32,10 @@ from typing import Any
 
 from nesyro.offline import mistakes as mk
 from nesyro.offline.profiles import FaultProfile
-from nesyro.offline.writer import believed_state, causal_links
+from nesyro.offline.writer import OfflineWriter, believed_state, causal_links
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.goals import IDENTITY
 
 __all__ = ["ALL_FAULTS", "FaultInjector", "FaultRecord", "Mistake"]
 
@@ -264,9 +263,9 @@ class FaultInjector:
                 belief = mk.forget(belief, m.params[0])
             elif m.kind.startswith("misread"):
                 goal = m.params[0]
-            elif m.kind == "hint_ignored" and getattr(writer, "trust_dark_hint", False):
+            elif m.kind == "hint_ignored" and isinstance(writer, OfflineWriter):
                 writer = copy.copy(writer)
-                writer.trust_dark_hint = False  # type: ignore[attr-defined]
+                writer.trust_hints = False
         if belief is request.belief and goal is request.goal_hint:
             return writer.write(request), reading
         try:
@@ -353,10 +352,9 @@ def _draft(code: str, request: WriteRequest) -> mk.Draft | None:
 
 
 def _heed_hint(draft: mk.Draft, request: WriteRequest) -> mk.Draft:
-    """Heed "in a dark room": switch the light on before anything else, unless the code does."""
-    if not mk.dark_hint(request):
-        return draft
-    call = mk.light_call(request)
+    """Heed a stated condition ("in a dark room"): restore it before anything else (switch the
+    light on), unless the code does."""
+    call = mk.hint_call(request)
     if call is None:
         return draft
     if any(c.skill == call.skill for c in draft.frozen) or any(
@@ -401,11 +399,7 @@ def _wrong_argument(code: _Code, request: WriteRequest, rng: random.Random) -> I
         return None
     in_code = {a for c in code.calls for a in c.args}
     belief = request.belief
-    looks = (
-        request.domain.predicate(IDENTITY).assume
-        if (IDENTITY in request.domain.predicate_names)
-        else None
-    )
+    looks = request.domain.conventions.appearance
 
     def look(x: str) -> set[str]:
         if not isinstance(looks, str):

@@ -1,200 +1,88 @@
-"""A grammar for robot instructions over a domain's vocabulary: text in, goal items out.
+"""A grammar for robot instructions over any domain's vocabulary: text in, goal items out.
 
-The offline code writer must read instructions it has never seen — new phrasings, other objects
-of the same domain — so this is a real grammar, not a table of sentences: a tokeniser and a
-recursive-descent parser whose words come from three places. The *domain* supplies categories,
-types and predicates; the *scene* supplies object names (``tomato_3``, ``paper_cup``) and the
-fragments of those names ("the top drawer", "the lamp switch"); a :class:`Lexicon` — domain data,
-kept next to the domain (``nesyro.domains.household.domain.LEXICON``) — supplies verbs, prepositions,
-nouns, adjectives and state words and says which relation each stands for.
+The offline code writer must read instructions it has never seen — new phrasings, other objects,
+other domains — so this is a real grammar, not a table of sentences: a tokeniser and a
+recursive-descent parser whose words come from four places (:func:`vocabulary`). The *domain*
+supplies types (nouns), predicates (states: ``locked``, ``drawer_open`` -> "open"), skills
+(verbs: ``switch_on`` -> "switch on" / "turn ... on") and, through ``Domain.conventions``, which
+predicate is identity and which type holds the categories; the *scene* supplies object names and
+the fragments of those names ("the top drawer"); plain English (:data:`ENGLISH`) supplies
+relocation and question verbs, prepositions and numbers; the domain's optional
+:class:`~nesyro.offline.lexicon.Lexicon` adds synonyms.
+
+What a verb asks for is read off the skills, not listed: a skill's purpose is its first effect,
+so a skill whose effect makes ``rel(x, t)`` true serves "VERB x (prep t)", one that makes
+``p(x)`` true serves "VERB x", one that makes a nullary atom true serves "VERB [the thing]", and
+a sensing skill serves "VERB x" as a question. Relocation verbs take the relation from the
+destination's type: the one binary relation onto that type some skill's effect achieves.
 
 Grammar (``[x]`` optional, ``x*`` repeated, ``|`` alternatives)::
 
     instruction := [context [","]] clause (sep clause | context)* [punct]
     sep         := "," | ";" | "." | "and" | "then" | "," "and" ...
-    context     := "in" [det] [DARK] [PLACE] | "with" det LIGHT ("off"|"out")
-    clause      := MOVE np_list [context] prep np              -- relation from the target's type
-                 | DISCARD np_list [PARTICLE] [prep np]        -- default target: the bin
-                 | OPEN np_list | "pull" np_list "open"
-                 | CLOSE np_list | "push" np_list ("closed"|"shut")
-                 | SWITCH_ON [np] | "turn" np "on"
+    context     := ("in" | "with") [det] [CONDITION] [PLACE]     -- a stated condition (hint)
+    clause      := MOVE np_list [context] prep np                -- relation from the target's type
+                 | SKILL_VERB np_list [PARTICLE] [[context] prep np]   -- the skill's purpose
+                 | SKILL_VERB [np] [PARTICLE]                   -- a nullary purpose
                  | "make" ATOM ["true"|"false"]
                  | FIND_OUT ("whether"|"if") question | FIND_OUT "which" np BE state
                  | FIND_OUT "what" (BE ("in"|"inside") np | np BE | np "contains")
-                 | FIND_OUT "the" ASPECT ("of"|"on") np | INSPECT np_list | LOOK_IN np_list
+                 | FIND_OUT "the" ASPECT ("of"|"on") np | SENSING_VERB np_list
     question    := ATOM | np BE ["not"] (STATE | [a] CATEGORY) ["or" ...]
     np_list     := np (("and"|",") np)*
-    np          := [quant] OBJECT_NAME | [quant] [COUNTER "of"] MODIFIER* NOUN
+    np          := [quant] OBJECT_NAME | [quant] [UNIT "of"] MODIFIER* NOUN
     quant       := a | an | one | two | ... | DIGITS | the [number] | both | all [of] [the]
 
-Quantities: a number is a count; a plural without a number ("dice", "the tomatoes", "all the
-drawers") is ``count=None`` — "all believed candidates", resolved by the writer from its belief.
-Errors are one line naming the word that was not understood and what would have been.
+Modifiers are adjectives, fragments of object names and categories ("a <category> <type>").
+Quantities: a number is a count, "a pair of" two; a plural without a number ("the <things>",
+"all the <things>") is ``count=None`` — "all believed candidates", resolved by the writer from
+its belief. Errors are one line naming the word that was not understood and what would have been.
 """
 
 from __future__ import annotations
 
 import re
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
-from types import MappingProxyType
+from dataclasses import dataclass
 
-from nesyro.symbolic.atoms import Atom, GLit, Obj
+from nesyro.offline.lexicon import (
+    ENGLISH,
+    InstructionError,
+    Lexicon,
+    condition_literal,
+    lexicon_for,
+    plural,
+)
+from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
 from nesyro.symbolic.belief import Belief, Truth
-from nesyro.symbolic.domain import Domain, DomainError
-from nesyro.symbolic.goals import IDENTITY, GoalItem, Know, Subgoal
+from nesyro.symbolic.domain import Domain, DomainError, Skill
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal
 
 __all__ = [
-    "ACTIONS",
     "InstructionError",
-    "Lexicon",
     "ParsedInstruction",
     "Token",
-    "lexicon_for",
     "parse_instruction",
-    "plural",
-    "register_lexicon",
     "tokenize",
+    "vocabulary",
 ]
 
-#: What a verb may mean. ``move``/``discard`` relocate items, ``open``/``close`` set the relation
-#: named by ``Lexicon.relations``, ``switch_on`` makes the light atom true, ``make`` takes a
-#: literal, and ``find_out``/``inspect``/``look_in`` ask knowledge questions (probes).
-ACTIONS = (
-    "move",
-    "discard",
-    "open",
-    "close",
-    "switch_on",
-    "make",
-    "find_out",
-    "inspect",
-    "look_in",
-)
 _BE = frozenset({"is", "are", "be"})
 _SEPARATORS = frozenset({",", ";", ".", "and", "then", "!", "?", ":"})
 _MAX_LIST = 16
 _PRONOUNS = frozenset({"it", "them", "they"})
 _QUESTION_WORDS = frozenset({"whether", "which", "what", "is", "are"})
-
-
-class InstructionError(ValueError):
-    """An instruction the grammar cannot read; the one-line message names the word at fault."""
-
-
-def _frozen_map(m: Mapping[str, object]) -> Mapping[str, object]:
-    return MappingProxyType(dict(m))
-
-
-@dataclass(frozen=True)
-class Lexicon:
-    """The words of a domain and what they stand for.
-
-    Phrases are lower-case, space-separated. ``separable`` verbs take a particle after their
-    object ("throw the trash *away*", "pull the drawer *open*"): ``head -> (action, particles)``;
-    the particle is optional when the head is also listed in ``verbs``. ``placement`` maps a
-    destination's type (or a supertype) to the relation that putting something there achieves;
-    ``relations`` maps ``open``/``close``/``switch_on``/``look_in`` to predicates. ``nouns`` map
-    to types: a noun that is also an object's name ("plate") means that object. ``states``
-    map probe words ("locked", "empty", "lit", "real") to predicates (``is_a`` for identity);
-    ``aspects`` map "the lock of" / "the contents of" likewise. ``adjectives`` name objects
-    ("top" -> ``drawer_top``); any fragment of an object's name works as a modifier too.
-    """
-
-    verbs: Mapping[str, str]
-    separable: Mapping[str, tuple[str, tuple[str, ...]]] = field(default_factory=dict)
-    prepositions: tuple[str, ...] = ("onto", "on", "into", "in", "inside", "to")
-    placement: Mapping[str, str] = field(default_factory=dict)
-    default_targets: Mapping[str, str] = field(default_factory=dict)
-    relations: Mapping[str, str] = field(default_factory=dict)
-    nouns: Mapping[str, str] = field(default_factory=dict)
-    plurals: Mapping[str, str] = field(default_factory=dict)
-    mass_nouns: tuple[str, ...] = ()
-    counters: tuple[str, ...] = ()
-    numbers: Mapping[str, int] = field(default_factory=dict)
-    universal: tuple[str, ...] = ("all", "every", "each")
-    adjectives: Mapping[str, str] = field(default_factory=dict)
-    states: Mapping[str, str] = field(default_factory=dict)
-    aspects: Mapping[str, str] = field(default_factory=dict)
-    light_nouns: tuple[str, ...] = ()
-    place_nouns: tuple[str, ...] = ()
-    dark_words: tuple[str, ...] = ()
-    fillers: tuple[str, ...] = ()
-    contractions: Mapping[str, str] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        for name in (
-            "verbs",
-            "separable",
-            "placement",
-            "default_targets",
-            "relations",
-            "nouns",
-            "plurals",
-            "numbers",
-            "adjectives",
-            "states",
-            "aspects",
-            "contractions",
-        ):
-            object.__setattr__(self, name, _frozen_map(getattr(self, name)))
-        bad = sorted(
-            {a for a in self.verbs.values() if a not in ACTIONS}
-            | {a for a, _ in self.separable.values() if a not in ACTIONS}
-        )
-        if bad:
-            raise ValueError(f"lexicon: unknown verb action(s) {', '.join(bad)}; use {ACTIONS}")
-
-    def check(self, domain: Domain) -> None:
-        """Every predicate and type the lexicon names must exist in ``domain``."""
-        preds = set(domain.predicate_names)
-        for word, pred in (*self.relations.items(), *self.placement.items()):
-            if pred not in preds:
-                raise DomainError(f"lexicon: {word!r} maps to unknown predicate {pred!r}")
-        for word, pred in (*self.states.items(), *self.aspects.items()):
-            if pred not in preds:
-                raise DomainError(f"lexicon: {word!r} maps to unknown predicate {pred!r}")
-        types = set(domain.type_names)
-        for word, t in (*self.nouns.items(), *self.default_targets.items()):
-            if t not in types:
-                raise DomainError(f"lexicon: {word!r} maps to unknown type {t!r}")
-        for t in self.placement:
-            if t not in types:
-                raise DomainError(f"lexicon: placement names unknown type {t!r}")
-
-
-_LEXICONS: dict[str, Lexicon] = {}
-
-
-def register_lexicon(domain_name: str, lexicon: Lexicon) -> None:
-    """Make ``lexicon`` the default for domains called ``domain_name``."""
-    _LEXICONS[domain_name] = lexicon
-
-
-def lexicon_for(domain: Domain) -> Lexicon:
-    """The registered lexicon of a domain (the household one is built in)."""
-    if domain.name not in _LEXICONS and domain.name == "household":
-        from nesyro.domains.household.domain import LEXICON
-
-        register_lexicon("household", LEXICON)
-    try:
-        return _LEXICONS[domain.name]
-    except KeyError:
-        raise InstructionError(
-            f"no lexicon for domain {domain.name!r}; register one with register_lexicon "
-            f"(known: {', '.join(sorted(_LEXICONS)) or 'none'})"
-        ) from None
-
-
-def plural(word: str, irregular: Mapping[str, str] | None = None) -> str:
-    """English plural: irregular forms first, then the regular -s / -es / -ies rules."""
-    if irregular and word in irregular:
-        return irregular[word]
-    if re.search(r"(s|x|z|ch|sh|o)$", word):
-        return word + "es"
-    if re.search(r"[^aeiou]y$", word):
-        return word[:-1] + "ies"
-    return word + "s"
+#: Words that may follow a verb's object as its particle ("switch the stove *on*").
+_PARTICLES = frozenset({"on", "off", "away", "out", "up", "down"})
+#: Plain-English verbs that mean the same as a skill-derived one ("turn on" = "switch on").
+_ALIASES: Mapping[str, tuple[str, ...]] = {
+    "switch on": ("turn on",),
+    "turn on": ("switch on",),
+    "switch off": ("turn off",),
+    "turn off": ("switch off",),
+    "close": ("shut",),
+    "pick": ("pick up",),
+}
 
 
 # -- tokens --------------------------------------------------------------------------------
@@ -251,6 +139,92 @@ def tokenize(text: str, lexicon: Lexicon) -> tuple[Token, ...]:
     return tuple(out)
 
 
+# -- the vocabulary --------------------------------------------------------------------------
+def vocabulary(domain: Domain, lexicon: Lexicon | None = None) -> Lexicon:
+    """The words the grammar reads ``domain``'s instructions with: ``lexicon`` (by default the
+    domain's registered synonyms), over plain English, over what the domain's own names give —
+    type names as nouns, skill names as verbs (``open_drawer`` -> "open", ``switch_on`` ->
+    "switch on" and "switch ... on"), predicate names as states (``drawer_open`` -> "open"), and
+    for each destination type the one relation some skill's effect achieves there."""
+    lex = (lexicon if lexicon is not None else lexicon_for(domain)).over(ENGLISH)
+    return lex.over(_derived(domain, lex))
+
+
+def _derived(domain: Domain, lex: Lexicon) -> Lexicon:
+    conv = domain.conventions
+    roles = {conv.identity, conv.appearance}
+    nouns = {t: t for t in domain.type_names if t != conv.category_type}
+    nounish = set(nouns) | set(lex.nouns)
+    verbs: dict[str, str] = {}
+    separable: dict[str, tuple[str, tuple[str, ...]]] = {}
+    for s in domain.skills:
+        core = s.name.split("_")
+        while len(core) > 1 and core[-1] in nounish:  # open_drawer -> open
+            core.pop()
+        phrases = [" ".join(core), core[0]]
+        phrases += [a for p in phrases for a in _ALIASES.get(p, ())]
+        for p in phrases:
+            verbs.setdefault(p, s.name)
+            words = p.split()
+            if len(words) == 2 and words[1] in _PARTICLES:
+                separable.setdefault(words[0], (s.name, (words[1],)))
+    states: dict[str, str] = {}
+    for p in domain.predicates:
+        if p.arity > 1 or p.name in roles:
+            continue
+        if "_" not in p.name:
+            states[p.name] = p.name
+        if p.arity == 1 and p.name.startswith(p.params[0][1] + "_"):
+            rest = p.name[len(p.params[0][1]) + 1 :]
+            if "_" not in rest:
+                states.setdefault(rest, p.name)
+    aspects = (
+        {"identity": conv.identity, "identities": conv.identity}
+        if conv.identity in domain.predicate_names
+        else {}
+    )
+    placement: dict[str, str] = {}
+    for t in domain.type_names:
+        rels = _placements(domain, t)
+        if len(rels) == 1:
+            placement[t] = rels[0]
+    return Lexicon(
+        verbs=verbs,
+        separable=separable,
+        nouns=nouns,
+        states=states,
+        aspects=aspects,
+        placement=placement,
+    )
+
+
+def _placements(domain: Domain, dest_type: str) -> list[str]:
+    """Binary relations ``rel(x, t)`` with ``t`` of exactly ``dest_type`` that some skill's
+    effect makes true: what putting something into/onto a ``dest_type`` achieves."""
+    roles = (domain.conventions.identity, domain.conventions.appearance)
+    out: list[str] = []
+    for p in domain.predicates:
+        if p.arity != 2 or p.params[1][1] != dest_type or p.name in roles:
+            continue
+        if any(e.predicate == p.name and e.positive for s in domain.skills for e in s.effects):
+            out.append(p.name)
+    return out
+
+
+def _purpose(skill: Skill) -> Lit | None:
+    """What a skill is for: its first effect (``open_drawer`` -> ``drawer_open(?d)``,
+    ``throw_away`` -> ``in_bin(?o, ?b)``); later effects are bookkeeping."""
+    return skill.effects[0] if skill.effects else None
+
+
+def _a(word: str) -> str:
+    return f"an {word}" if word[:1] in "aeiou" else f"a {word}"
+
+
+def _pred_word(pred: str) -> str:
+    return pred.replace("_", " ")
+
+
 # -- the parse result ----------------------------------------------------------------------
 @dataclass(frozen=True)
 class ParsedInstruction:
@@ -258,12 +232,13 @@ class ParsedInstruction:
 
     ``goal`` holds :class:`Subgoal` (some objects of a kind satisfy a relation; ``count=None``
     means all believed candidates), :class:`GLit` (a named object's relation, or "the light is
-    on") and :class:`Know` (find out an atom's value) items. ``dark_hint``: the instruction says
-    the room is dark. ``probe``: every clause asks for knowledge or a probe-safe change.
+    on") and :class:`Know` (find out an atom's value) items. ``hints``: the conditions the
+    instruction states ("in a dark room" -> ``not lit()``). ``probe``: every clause asks for
+    knowledge or a probe-safe change.
     """
 
     goal: tuple[GoalItem, ...]
-    dark_hint: bool
+    hints: tuple[GLit, ...]
     probe: bool
     text: str
 
@@ -273,13 +248,13 @@ class _NP:
     """A noun phrase, resolved against the scene."""
 
     text: str
-    kind: str  # "named" | "set" | "light" | "place"
+    kind: str  # "named" | "set" | "place"
     names: tuple[str, ...] = ()
     type: str | None = None
     category: str | None = None
     count: int | None = 1
     candidates: tuple[str, ...] | None = None  # the set's members, where they can be known
-    light: bool = False  # "the light", "the lamp": what a light question or switch-on is about
+    condition: bool = False  # "the light": a thing that stands for a fact of the whole scene
 
 
 @dataclass(frozen=True)
@@ -308,19 +283,32 @@ class _Parser:
         self.domain = domain
         self.lex = lexicon
         self.belief = belief
-        self.objects = {o.name: o for o in objects if o.type != "category"}
+        conv = domain.conventions
+        preds = set(domain.predicate_names)
+        self.identity = conv.identity if conv.identity in preds else None
+        self.appearance = conv.appearance if conv.appearance in preds else None
+        cat_type = conv.category_type
+        self.objects = {o.name: o for o in objects if o.type != cat_type}
         const = {c.name: c for c in domain.constants}
         self.categories = tuple(
             sorted(
                 n
                 for n, o in {**const, **{o.name: o for o in objects}}.items()
-                if o.type == "category"
+                if cat_type is not None and o.type == cat_type
             )
         )
         self.identity_type = (
-            domain.predicate(IDENTITY).params[0][1] if IDENTITY in domain.predicate_names else None
+            domain.predicate(self.identity).params[0][1] if self.identity is not None else None
         )
-        self.dark = False
+        #: types whose objects stand for a fact of the whole scene: a skill on them makes a
+        #: nullary atom true ("turn on the light" is about ``lit()``, whichever switch)
+        self.condition_types = frozenset(
+            t
+            for s in domain.skills
+            if (p := _purpose(s)) is not None and not p.args
+            for _, t in s.params
+        )
+        self.hints: list[GLit] = []
         self.clause_start = 0
         self.last_subjects: tuple[_NP, ...] = ()
         # word forms
@@ -331,13 +319,20 @@ class _Parser:
                 self.cat_forms.setdefault(plural(c, lexicon.plurals), (c, True))
         self.noun_forms: dict[str, tuple[str, str, bool]] = {}
         for n, t in lexicon.nouns.items():
-            self.noun_forms[n] = (n, t, False)
+            self.noun_forms.setdefault(n, (n, t, False))
             self.noun_forms.setdefault(plural(n, lexicon.plurals), (n, t, True))
-        self.counter_forms: dict[str, bool] = {}
+        self.counter_forms: dict[str, tuple[int | None, bool]] = {}
         for c in lexicon.counters:
-            self.counter_forms[c] = False
-            self.counter_forms[plural(c, lexicon.plurals)] = True
+            self.counter_forms[c] = (None, False)
+            self.counter_forms[plural(c, lexicon.plurals)] = (None, True)
+        for c, n in lexicon.counts.items():
+            self.counter_forms[c] = (n, False)
+            self.counter_forms[plural(c, lexicon.plurals)] = (n, True)
         self.place_forms = {p for n in lexicon.place_nouns for p in (n, plural(n))}
+        self.conditions = sorted(
+            ((tuple(w.split()), condition_literal(t)) for w, t in lexicon.conditions.items()),
+            key=lambda wl: -len(wl[0]),
+        )
         self.fragments: set[str] = {
             part
             for name in self.objects
@@ -405,7 +400,7 @@ class _Parser:
         ]
         nouns = list(dict.fromkeys(self.lex.nouns))
         return (
-            f"categories {', '.join(cats)}; kinds {', '.join(nouns)}; "
+            f"categories {', '.join(cats) or 'none'}; kinds {', '.join(nouns)}; "
             f"objects {', '.join(sorted(self.objects))}"
         )
 
@@ -416,7 +411,7 @@ class _Parser:
     def parse(self) -> ParsedInstruction:
         if not self.toks:
             raise InstructionError(
-                "empty instruction: say what to do, e.g. 'move two tomatoes onto the plate'"
+                "empty instruction: say what to do, e.g. 'move two <things> onto <a place>'"
             )
         items: list[GoalItem] = []
         probe = True
@@ -440,28 +435,25 @@ class _Parser:
                     continue  # "open drawer_top close drawer_middle": lenient run-on clauses
                 raise self.fail_word(
                     "'and', ',' or the end of the instruction",
-                    "clauses joined by and / then / , ; and 'in a dark room'",
+                    "clauses joined by and / then / , ; and contexts such as 'in a <place>'",
                 )
         if not items:
             raise InstructionError(f"no task found in {self.text!r}: say what to do with a verb")
-        return ParsedInstruction(tuple(dict.fromkeys(items)), self.dark, probe, self.text)
+        return ParsedInstruction(
+            tuple(dict.fromkeys(items)), tuple(dict.fromkeys(self.hints)), probe, self.text
+        )
 
     def context(self) -> bool:
-        """``in a dark room`` / ``in the dark`` / ``with the lights off``: sets the dark hint."""
+        """``in a dark room`` / ``in the dark`` / ``with the lights off``: a condition the
+        instruction states (the lexicon's ``conditions``), and/or the room it happens in."""
         start = self.pos
-        if self.accept("in"):
+        if self.accept("in", "with"):
             self.accept("a", "an", "the")
-            dark = self.accept(*self.lex.dark_words) is not None
+            said = next((lt for words, lt in self.conditions if self.accept_phrase(words)), None)
             place = self.accept(*self.place_forms) is not None
-            if dark or place:
-                self.dark = self.dark or dark
-                return True
-        elif self.accept("with"):
-            self.accept("a", "the")
-            if self.accept(*(n for w in self.lex.light_nouns for n in (w, plural(w)))) and (
-                self.accept("off", "out")
-            ):
-                self.dark = True
+            if said is not None or place:
+                if said is not None:
+                    self.hints.append(said)
                 return True
         self.pos = start
         return False
@@ -473,7 +465,7 @@ class _Parser:
         for phrase, action in self.verb_phrases:
             if tuple(words[: len(phrase)]) == phrase:
                 sep = self.lex.separable.get(phrase[0]) if len(phrase) == 1 else None
-                return action, len(phrase), sep[1] if sep else (), False
+                return action, len(phrase), sep[1] if sep and sep[0] == action else (), False
         if words and words[0] in self.lex.separable:
             action, particles = self.lex.separable[words[0]]
             return action, 1, particles, True
@@ -503,9 +495,13 @@ class _Parser:
             self.pos += 1
             np = self.subject("what to ask about")
             return self.state_question(np), True
-        handler = getattr(self, f"clause_{action}")
-        items, probe = handler(start, particles, required)
-        return items, probe
+        if action == "move":
+            return self.clause_move(start, particles, required)
+        if action == "make":
+            return self.clause_make()
+        if action == "find_out":
+            return self.clause_find_out(start)
+        return self.clause_skill(start, self.domain.skill(action), particles, required)
 
     def particle(self, particles: Sequence[str], required: bool, verb: str) -> None:
         if particles and self.accept(*particles):
@@ -533,79 +529,69 @@ class _Parser:
             )
         return self.relocate(subjects, target, verb), False
 
-    def clause_discard(
-        self, start: int, particles: tuple[str, ...], required: bool
+    def clause_skill(
+        self, start: int, skill: Skill, particles: tuple[str, ...], required: bool
     ) -> tuple[list[GoalItem], bool]:
+        """A verb that names a skill asks for what the skill achieves (its purpose, see
+        :func:`_purpose`) or, for a sensing skill, for what it senses."""
         verb = self.span(start)
-        subjects = self.np_list("what to throw away")
+        if skill.senses:
+            nps = self.np_list(f"what to {verb}")
+            self.particle(particles, required, verb)
+            return [g for np in nps for g in self.sensed(np, skill, verb)], True
+        purpose = _purpose(skill)
+        if purpose is None:
+            raise self.fail(f"'{verb}' ({skill.name}) achieves nothing to ask for", verb)
+        params = dict(skill.params)
+        if not purpose.args:  # "turn on the light": a fact of the whole scene
+            nps: list[_NP] = []
+            if not self.at_end() and self.word() not in _SEPARATORS and not self.context_ahead():
+                nps = self.np_list(f"what to {verb}")
+            self.particle(particles, required, verb)
+            for np in nps:
+                self.check_types(np, tuple(params.values()), verb)
+            items: list[GoalItem] = [GLit(Atom(purpose.predicate, ()), purpose.positive)]
+            return items, all(self.probe_achievable(g) for g in items if isinstance(g, GLit))
+        if len(purpose.args) == 1:
+            nps = self.np_list(f"what to {verb}")
+            self.particle(particles, required, verb)
+            items = self.set_relation(nps, purpose.predicate, purpose.positive, verb)
+            probe = all(isinstance(g, GLit) and self.probe_achievable(g) for g in items)
+            return items, probe
+        subjects = self.np_list(f"what to {verb}")
         self.particle(particles, required, verb)
         self.context()
         if self.preposition():
             target = self.np("the destination")
         else:
-            default = self.lex.default_targets.get("discard")
-            if default is None:
+            dest = self.lex.default_targets.get(skill.name) or params.get(purpose.args[1])
+            if dest is None:
                 raise self.fail_word(f"a destination after '{verb}'", self.preps_text())
-            target = self.default_target(default)
-        return self.relocate(subjects, target, verb), False
+            target = self.default_target(dest)
+        return self.relocate(subjects, target, verb, purpose.predicate), False
 
-    def clause_open(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
-        verb = self.span(start)
-        nps = self.np_list("what to open")
-        self.particle(particles, required, verb)
-        return self.set_relation(nps, "open", True, verb), False
+    def check_types(self, np: _NP, allowed: Sequence[str], verb: str) -> None:
+        types = {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
+        ok = np.kind != "place" and all(
+            t is not None and any(self.domain.is_a_type(t, a) for a in allowed) for t in types
+        )
+        if not ok:
+            what = " or ".join(_a(a) for a in allowed)
+            raise self.fail(
+                f"cannot {verb} {np.text!r}: '{verb}' works on {what}",
+                f"'{verb} the {allowed[0]}'",
+            )
 
-    def clause_close(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
-        verb = self.span(start)
-        nps = self.np_list("what to close")
-        self.particle(particles, required, verb)
-        return self.set_relation(nps, "close", False, verb), False
-
-    def clause_switch_on(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
-        verb = self.span(start)
-        pred = self.relation("switch_on")
-        nps: list[_NP] = []
-        if not self.at_end() and self.word() not in _SEPARATORS and not self.context_ahead():
-            nps = self.np_list("the light or its switch")
-        self.particle(particles, required, verb)
-        switch_types = {t for w, t in self.lex.nouns.items() if w in self.lex.light_nouns}
-        for np in nps:
-            types = {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
-            if not np.light and (np.kind == "place" or not types <= switch_types):
-                raise self.fail(
-                    f"cannot {verb} {np.text!r}: only a light or its switch can be switched on",
-                    f"'{verb} the light'",
-                )
-        arity = self.domain.predicate(pred).arity
-        if arity == 0:
-            items: list[GoalItem] = [GLit(Atom(pred, ()))]
-        else:
-            names = [n for np in nps for n in self.members(np, "switch on")]
-            if not names:
-                raise self.fail_word("which switch to turn on", self.nouns_text())
-            items = [GLit(Atom(pred, (n,))) for n in names]
-        return items, all(self.probe_achievable(g) for g in items)
-
-    def clause_make(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
+    def clause_make(self) -> tuple[list[GoalItem], bool]:
         self.accept("sure")
-        atom = self.atom("the literal to make true, e.g. 'make lit() true'")
+        atom = self.atom("the literal to make true, e.g. 'make <atom> true'")
         positive = self.accept("false") is None
         if positive:
             self.accept("true", "hold", "holds")
         g = GLit(atom, positive)
         return [g], self.probe_achievable(g)
 
-    def clause_find_out(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
+    def clause_find_out(self, start: int) -> tuple[list[GoalItem], bool]:
         if self.accept("whether", "if"):
             return self.question(), True
         if self.accept("which"):
@@ -615,38 +601,62 @@ class _Parser:
         if self.accept("what"):
             if self.word() in _BE and self.word(1) in ("in", "inside"):
                 self.pos += 2
-                return self.knows(self.np_list("where to look"), self.relation("look_in")), True
+                nps = self.np_list("where to look")
+                return [g for np in nps for g in self.knows([np], self.contents(np))], True
             if self.accept(*_BE):  # "what is tomato_2"
-                return self.knows(self.np_list("what to identify"), IDENTITY), True
+                return self.knows(self.np_list("what to identify"), self.identity_pred()), True
             np = self.subject("what to ask about")
             if self.accept("contains", "contain", "holds", "hold"):
-                return self.knows([np], self.relation("look_in")), True
+                return self.knows([np], self.contents(np)), True
             self.be()
-            return self.knows([np], IDENTITY), True
+            return self.knows([np], self.identity_pred()), True
         if self.word() == "the" and self.word(1) in self.lex.aspects:
             self.pos += 1
             pred = self.lex.aspects[str(self.accept(*self.lex.aspects))]
             if not self.accept("of", "on", "in"):
-                raise self.fail_word("'of' or 'on'", "'the lock of drawer_top'")
+                raise self.fail_word("'of' or 'on'", "'the <aspect> of <object>'")
             return self.knows(self.np_list("what to ask about"), pred), True
         if self.peek() is not None and self.peek().kind == "atom":  # type: ignore[union-attr]
             return [Know(self.atom("an atom"))], True
+        aspects = "/".join(self.lex.aspects) or "<aspect>"
         raise self.fail_word(
-            f"'whether', 'if', 'what' or 'the {'/'.join(self.lex.aspects) or 'lock'} of' after "
-            f"'{self.span(start)}'",
-            f"'{self.span(start)} whether drawer_top is locked', "
-            f"'{self.span(start)} what is in drawer_top'",
+            f"'whether', 'if', 'what' or 'the {aspects} of' after '{self.span(start)}'",
+            f"'{self.span(start)} whether <object> is <state>', "
+            f"'{self.span(start)} what is in <object>'",
         )
 
-    def clause_inspect(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
-        return self.knows(self.np_list("what to inspect"), IDENTITY), True
+    def identity_pred(self) -> str:
+        if self.identity is None:
+            raise self.fail("this domain declares no identity predicate to ask about", "")
+        return self.identity
 
-    def clause_look_in(
-        self, start: int, particles: tuple[str, ...], required: bool
-    ) -> tuple[list[GoalItem], bool]:
-        return self.knows(self.np_list("where to look"), self.relation("look_in")), True
+    def sensed(self, np: _NP, skill: Skill, verb: str) -> list[GoalItem]:
+        """What sensing skill ``skill`` finds out about ``np``: the first literal it senses
+        about its first parameter alone (identity: against every category)."""
+        subject = skill.params[0][0]
+        params = {v for v, _ in skill.params}
+        for lt in skill.senses:
+            if not lt.args or lt.args[0] != subject:
+                continue
+            free = [a for a in lt.args[1:] if a.startswith("?") and a not in params]
+            if not free or lt.predicate == self.identity:
+                self.check_types(np, (skill.params[0][1],), verb)
+                return self.knows([np], lt.predicate)
+        raise self.fail(f"'{verb}' ({skill.name}) senses nothing about {np.text!r}", verb)
+
+    def contents(self, np: _NP) -> str:
+        """The predicate that says what ``np`` holds: a unary fact sensed by a skill that also
+        senses what lies in it (``look_in`` senses ``empty(?d)`` and ``in_drawer(?o, ?d)``)."""
+        types = {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
+        for s in self.domain.skills:
+            for v, t in s.params:
+                if not all(x is not None and self.domain.is_a_type(x, t) for x in types):
+                    continue
+                holds = any(len(lt.args) == 2 and lt.args[1] == v for lt in s.senses)
+                unary = [lt.predicate for lt in s.senses if lt.args == (v,)]
+                if holds and unary:
+                    return unary[0]
+        raise self.fail(f"nothing here finds out what is in {np.text!r}", self.nouns_text())
 
     # -- questions ---------------------------------------------------------------------------
     def question(self) -> list[GoalItem]:
@@ -667,7 +677,7 @@ class _Parser:
 
     def be(self) -> None:
         if not self.accept(*_BE):
-            raise self.fail_word("'is' or 'are'", "'whether drawer_top is locked'")
+            raise self.fail_word("'is' or 'are'", "'whether <object> is <state>'")
 
     def state_question(self, np: _NP) -> list[GoalItem]:
         self.accept("not")
@@ -678,15 +688,16 @@ class _Parser:
         else:
             self.accept("a", "an")
             w = self.word()
-            if w in self.cat_forms:
+            if w in self.cat_forms and self.identity is not None:
                 self.pos += 1
                 cat = self.cat_forms[w][0]
                 members = self.members(np, "ask about")
-                items = [Know(Atom(IDENTITY, (x, cat))) for x in members]
+                items = [Know(Atom(self.identity, (x, cat))) for x in members]
             else:
                 raise self.fail_word(
                     "a state or a category",
-                    f"states {', '.join(self.lex.states)}; categories {', '.join(self.categories)}",
+                    f"states {', '.join(self.lex.states)}; "
+                    f"categories {', '.join(self.categories) or 'none'}",
                 )
         while self.word() == "or":
             self.pos += 1
@@ -703,10 +714,10 @@ class _Parser:
         out: list[GoalItem] = []
         for np in nps:
             if p.arity == 0:
-                if not (np.light or np.kind == "place"):
+                if not (np.condition or np.kind == "place"):
                     raise self.fail(
-                        f"{np.text!r} cannot be {_pred_word(pred)}: ask about the light or the "
-                        "room",
+                        f"{np.text!r} cannot be {_pred_word(pred)}: {pred}() is about the whole "
+                        "scene",
                         f"'whether the room is {_pred_word(pred)}'",
                     )
                 out.append(Know(Atom(pred, ())))
@@ -722,24 +733,30 @@ class _Parser:
                         f"({pred} is about {_a(want)})",
                         f"{want}s: {', '.join(self.of_type(want))}",
                     )
-                if pred == IDENTITY:
+                if pred == self.identity:
                     cats = (np.category,) if np.category else self.categories
-                    out.extend(Know(Atom(IDENTITY, (x, c))) for c in cats)
+                    out.extend(Know(Atom(pred, (x, c))) for c in cats)
                 else:
                     out.append(Know(Atom(pred, (x,))))
         return out
 
     # -- relations ---------------------------------------------------------------------------
-    def relation(self, action: str) -> str:
-        try:
-            return self.lex.relations[action]
-        except KeyError:
-            raise self.fail(
-                f"this domain's lexicon gives no relation for '{action}'",
-                ", ".join(self.lex.relations),
-            ) from None
+    def placement(self, dest_type: str) -> str | None:
+        """The relation that putting something onto/into a ``dest_type`` achieves."""
+        return next(
+            (
+                self.lex.placement[t]
+                for t in self.domain.supertypes(dest_type)
+                if t in self.lex.placement
+            ),
+            None,
+        )
 
-    def relocate(self, subjects: Sequence[_NP], target: _NP, verb: str) -> list[GoalItem]:
+    def relocate(
+        self, subjects: Sequence[_NP], target: _NP, verb: str, implied: str | None = None
+    ) -> list[GoalItem]:
+        """Subjects onto/into ``target``: the relation comes from the target's type, or is
+        ``implied`` by the verb's skill where the target's type gives none."""
         if target.kind == "named":
             if len(target.names) != 1:
                 raise self.fail(
@@ -749,23 +766,22 @@ class _Parser:
             dest, dest_type, dest_is_obj = target.names[0], self.objects[target.names[0]].type, True
         elif target.kind == "set" and target.type is not None:
             if target.count != 1:
-                raise self.fail(f"{target.text!r}: say a single destination", "'onto the plate'")
+                raise self.fail(f"{target.text!r}: say a single destination", "'onto the <place>'")
             dest, dest_type, dest_is_obj = target.type, target.type, False
         else:
             raise self.fail(f"{target.text!r} is not a place to put things", self.preps_text())
-        rel = next(
-            (
-                self.lex.placement[t]
-                for t in self.domain.supertypes(dest_type)
-                if t in self.lex.placement
-            ),
-            None,
-        )
+        rel = self.placement(dest_type)
+        if (
+            rel is None
+            and implied is not None
+            and self.domain.is_a_type(dest_type, self.domain.predicate(implied).params[1][1])
+        ):
+            rel = implied
         if rel is None:
-            kinds = ", ".join(self.lex.placement)
+            kinds = " / ".join(self.lex.placement)
             raise self.fail(
                 f"cannot {verb} things into {target.text!r}: it is {_a(dest_type)}, and things go "
-                f"onto or into a {kinds.replace(', ', ' / ')}",
+                f"onto or into a {kinds}",
                 self.preps_text(),
             )
         want = self.domain.predicate(rel).params[0][1]
@@ -800,21 +816,20 @@ class _Parser:
         return items
 
     def set_relation(
-        self, nps: Sequence[_NP], action: str, positive: bool, verb: str
+        self, nps: Sequence[_NP], rel: str, positive: bool, verb: str
     ) -> list[GoalItem]:
-        rel = self.relation(action)
         want = self.domain.predicate(rel).params[0][1]
         items: list[GoalItem] = []
         for np in nps:
-            if np.kind in ("light", "place") and np.type is None:
+            if np.kind == "place" and np.type is None:
                 raise self.fail(f"cannot {verb} {np.text!r}", self.nouns_text())
             types = [self.objects[n].type for n in np.names] if np.kind == "named" else [np.type]
             for t in types:
                 if t is None or not self.domain.is_a_type(t, want):
                     options = ", ".join(self.domain.objects_of(self.objects.values(), want))
                     raise self.fail(
-                        f"cannot {verb} {np.text!r}: it is {_a(t or 'thing')}, only {want}s can "
-                        f"be {'opened' if positive else 'closed'}",
+                        f"cannot {verb} {np.text!r}: it is {_a(t or 'thing')}; '{verb}' works "
+                        f"on {want}s",
                         f"{want}s: {options}",
                     )
             if np.kind == "named":
@@ -828,7 +843,8 @@ class _Parser:
         return items
 
     def closable(self, np: _NP, rel: str, verb: str) -> tuple[str, ...]:
-        """Which members of a set "close the drawer(s)" means: all of them, or the open ones."""
+        """Which members of a set "close the drawer(s)" means: all of them, or the ones the
+        belief says the relation holds for."""
         members = np.candidates or ()
         if np.count is None:
             return members
@@ -840,7 +856,7 @@ class _Parser:
             return members
         raise self.fail(
             f"{np.text!r}: say which to {verb} ({', '.join(members)})",
-            f"'{verb} {members[0] if members else 'drawer_top'}'",
+            f"'{verb} {members[0] if members else '<object>'}'",
         )
 
     def probe_achievable(self, g: GLit) -> bool:
@@ -859,9 +875,9 @@ class _Parser:
 
     def context_ahead(self) -> bool:
         start = self.pos
-        saved = self.dark
+        saved = list(self.hints)
         found = self.context()
-        self.pos, self.dark = start, saved
+        self.pos, self.hints = start, saved
         return found
 
     def default_target(self, type_name: str) -> _NP:
@@ -955,14 +971,27 @@ class _Parser:
                 raise self.fail(f"{self.span(start)!r}: {name} is one object", f"'{name}'")
             return _NP(self.span(start), "named", names=(name,))
         w = self.word()
-        # "piece(s) of trash"
-        if w in self.counter_forms and self.word(1) == "of" and self.word(2) in self.cat_forms:
-            is_plural = self.counter_forms[w]
+        # "piece(s) of trash", "a pair of tomatoes": a unit noun, maybe with a number
+        if w in self.counter_forms and self.word(1) == "of":
+            unit, unit_plural = self.counter_forms[w]
             self.pos += 2
-            cat = self.cat_forms[str(self.word())][0]
-            self.pos += 1
-            return self.category_np(start, q, cat, is_plural)
-        # modifiers and a head noun
+            if unit is not None:
+                units = q.count if q.count is not None else 1
+                if units > 1 and not unit_plural:
+                    raise self.fail(f"{self.span(start)!r}: use the plural after {q.said!r}", w)
+                q = _Quant(units * unit, False, q.definite, self.span(start))
+                return self.head_np(start, q, role, unit_plural=True)
+            if self.word() in self.cat_forms:
+                cat = self.cat_forms[str(self.word())][0]
+                self.pos += 1
+                return self.category_np(start, q, cat, unit_plural)
+            raise self.fail_word(f"a category after '{self.span(start)}'", self.nouns_text())
+        return self.head_np(start, q, role)
+
+    def head_np(self, start: int, q: _Quant, role: str, unit_plural: bool = False) -> _NP:
+        """Modifiers and a head noun: ``the top drawer``, ``two tomato items``, ``the cup``.
+        ``unit_plural``: after "a pair of", the head must be a plural."""
+        w = self.word()
         run: list[str] = []
         for t in self.toks[self.pos :]:
             if t.kind != "word" or not self.is_np_word(t.text):
@@ -981,7 +1010,7 @@ class _Parser:
             if run:
                 raise self.fail(
                     f"{w!r} (word {self.peek().index}) needs a noun after it, e.g. "  # type: ignore[union-attr]
-                    f"'the {w} drawer'",
+                    f"'the {w} <thing>'",
                     self.nouns_text(),
                 )
             raise self.fail(
@@ -992,6 +1021,11 @@ class _Parser:
         h = heads[-1]
         modifiers, head = run[:h], run[h]
         self.pos += h + 1
+        if unit_plural and not (
+            (head in self.cat_forms and self.cat_forms[head][1])
+            or (head in self.noun_forms and self.noun_forms[head][2])
+        ):
+            raise self.fail(f"{self.span(start)!r}: use the plural after 'of'", head)
         if head in self.cat_forms:
             cat, is_plural = self.cat_forms[head]
             if modifiers:
@@ -1019,15 +1053,30 @@ class _Parser:
     def count_of(self, q: _Quant, is_plural: bool, text: str, mass: bool = False) -> int | None:
         if q.count is not None:
             if q.count > 1 and not is_plural and not mass:
-                raise self.fail(f"{text!r}: use the plural after {q.said!r}", "'two tomatoes'")
+                raise self.fail(f"{text!r}: use the plural after {q.said!r}", "'two <things>'")
             if q.count == 1 and is_plural and not q.universal:
-                raise self.fail(f"{text!r}: use the singular after {q.said!r}", "'one tomato'")
+                raise self.fail(f"{text!r}: use the singular after {q.said!r}", "'one <thing>'")
             return q.count
         if q.universal or is_plural:
             return None
         if mass and not q.definite and not q.said:
             return None
         return 1
+
+    def looking_like(self, cat: str, type_name: str) -> tuple[str, ...] | None:
+        """Objects of ``type_name`` that look like (or are known to be) a ``cat``."""
+        if self.belief is None or self.identity is None:
+            return None
+        belief = self.belief
+        return tuple(
+            x
+            for x in self.domain.objects_of(self.objects.values(), type_name)
+            if belief.value(Atom(self.identity, (x, cat))) is Truth.TRUE
+            or (
+                self.appearance is not None
+                and belief.value(Atom(self.appearance, (x, cat))) is Truth.TRUE
+            )
+        )
 
     def category_np(
         self, start: int, q: _Quant, cat: str, is_plural: bool, mass: bool = False
@@ -1036,18 +1085,7 @@ class _Parser:
         if self.identity_type is None:
             raise self.fail(f"{text!r}: this domain has no categories", self.nouns_text())
         count = self.count_of(q, is_plural, text, mass)
-        candidates: tuple[str, ...] | None = None
-        if self.belief is not None:  # what looks like one, or is known to be one
-            looks = self.domain.predicate(IDENTITY).assume
-            candidates = tuple(
-                x
-                for x in self.domain.objects_of(self.objects.values(), self.identity_type)
-                if self.belief.value(Atom(IDENTITY, (x, cat))) is Truth.TRUE
-                or (
-                    isinstance(looks, str)
-                    and self.belief.value(Atom(looks, (x, cat))) is Truth.TRUE
-                )
-            )
+        candidates = self.looking_like(cat, self.identity_type)
         return _NP(
             text, "set", type=self.identity_type, category=cat, count=count, candidates=candidates
         )
@@ -1063,21 +1101,30 @@ class _Parser:
     ) -> _NP:
         text = self.span(start)
         all_of_type = self.domain.objects_of(self.objects.values(), type_name)
-        light = noun in self.lex.light_nouns
-        generic = noun == type_name or noun in _GENERIC_NOUNS or light
+        condition = type_name in self.condition_types
+        generic = noun == type_name or noun in _GENERIC_NOUNS or condition
         candidates = all_of_type if generic else tuple(self.objects_named_like(noun, type_name))
         specific = not generic
-        if not candidates and not light:
+        if not candidates and not condition:
             others = ", ".join(all_of_type) or "none"
             raise self.fail(
                 f"there is no {noun} here (the {type_name}s are: {others})", self.nouns_text()
             )
+        category: str | None = None
         for m in modifiers:
             if m in self.lex.adjectives:
                 name = self.lex.adjectives[m]
                 narrowed = tuple(x for x in candidates if x == name)
             elif self.noun_forms.get(m, (None, None, None))[1] == type_name:
                 continue  # "light switch", "lamp switch": a compound noun, not a filter
+            elif m in self.cat_forms and not self.cat_forms[m][1] and category is None:
+                # "a tomato item": a category modifying a kind
+                category = self.cat_forms[m][0]
+                if self.identity_type is None or not self.domain.is_a_type(
+                    type_name, self.identity_type
+                ):
+                    raise self.fail(f"{text!r}: {type_name}s have no category", self.nouns_text())
+                continue
             else:
                 narrowed = tuple(x for x in candidates if m in x.split("_"))
             if not narrowed:
@@ -1087,17 +1134,26 @@ class _Parser:
                 )
             candidates, specific = narrowed, True
         count = self.count_of(q, is_plural, text)
-        if not candidates:  # "the light" in a scene without a switch: still a light question
-            return _NP(text, "set", type=type_name, count=count, candidates=(), light=light)
+        if category is not None:
+            looks = self.looking_like(category, type_name)
+            if looks is not None:
+                looks = tuple(x for x in looks if x in candidates)
+            return _NP(
+                text, "set", type=type_name, category=category, count=count, candidates=looks
+            )
+        if not candidates:  # "the light" in a scene without a switch: still a scene fact
+            return _NP(text, "set", type=type_name, count=count, candidates=(), condition=True)
         if count is not None and count > len(candidates):
             raise self.fail(
                 f"{text!r}: there are only {len(candidates)} here", ", ".join(candidates)
             )
         if specific or len(candidates) == 1:
             if count is None or count == len(candidates):
-                return _NP(text, "named", names=candidates, light=light)
+                return _NP(text, "named", names=candidates, condition=condition)
             raise self.fail(f"{text!r}: say which ({', '.join(candidates)})", ", ".join(candidates))
-        return _NP(text, "set", type=type_name, count=count, candidates=candidates, light=light)
+        return _NP(
+            text, "set", type=type_name, count=count, candidates=candidates, condition=condition
+        )
 
     def of_type(self, type_name: str) -> tuple[str, ...]:
         return self.domain.objects_of(self.objects.values(), type_name)
@@ -1164,14 +1220,6 @@ def _subgoal(
     return Subgoal(relation, subject_type, count, category, target, text)  # type: ignore[arg-type]
 
 
-def _a(word: str) -> str:
-    return f"an {word}" if word[:1] in "aeiou" else f"a {word}"
-
-
-def _pred_word(pred: str) -> str:
-    return pred.replace("_", " ")
-
-
 def parse_instruction(
     text: str,
     domain: Domain,
@@ -1181,11 +1229,14 @@ def parse_instruction(
 ) -> ParsedInstruction:
     """Parse an instruction into goal items over ``domain`` and the scene's ``objects``.
 
-    ``belief`` is optional: it lets probe questions about a category ("inspect the tomatoes")
-    find the items that look like one, and "close the drawer" find the open one.
+    ``lexicon``: the domain's synonyms (default: the one registered for it, see
+    :func:`~nesyro.offline.lexicon.register_lexicon`). ``belief`` is optional: it lets probe
+    questions about a category ("inspect the tomatoes") find the items that look like one, and
+    "close the drawer" find the open one.
     Raises :class:`InstructionError` (one line) when a word is not understood.
     """
-    lexicon = lexicon if lexicon is not None else lexicon_for(domain)
-    lexicon.check(domain)
-    tokens = tokenize(text, lexicon)
-    return _Parser(text, tokens, domain, tuple(objects), lexicon, belief).parse()
+    own = lexicon if lexicon is not None else lexicon_for(domain)
+    own.check(domain)
+    words = vocabulary(domain, own)
+    tokens = tokenize(text, words)
+    return _Parser(text, tokens, domain, tuple(objects), words, belief).parse()

@@ -5,14 +5,16 @@ again on a later answer (so a repair round can keep it), and ``marks`` — the t
 in feedback means the feedback *names* it. They come in three layers, applied in this order:
 
 * **reading** — how the writer reads the request before it writes: ``misread_count`` ("two"
-  read as one), ``misread_category`` ("tomatoes" read as another category), ``misread_target``
-  (the plate read as the table), ``overlooked_fact`` (what the observation says about locks,
-  identities or contents is overlooked: the naive default is assumed), ``hint_ignored`` ("in a
-  dark room" does not make the code switch the light on). A misread changes the goal the
-  writer plans for, so the code *and* the T_spec agree with the wrong reading.
+  read as one), ``misread_category`` (a category read as another), ``misread_target`` (one
+  destination read as another of its type), ``overlooked_fact`` (what the observation says
+  about a hidden predicate is overlooked: the naive default is assumed), ``hint_ignored`` (a
+  condition the instruction states, "in a dark room", does not make the code restore it
+  first). A misread changes the goal the writer plans for, so the code *and* the T_spec agree
+  with the wrong reading.
 * **code** — edits of single non-frozen calls: ``unknown_object``, ``wrong_argument``,
-  ``missing_step``, ``swapped_steps``, ``syntax_error``, ``hallucinated_skill`` (``grasp(x)``,
-  ``move_to(x)``, ``open_gripper()``: not in the skill library).
+  ``missing_step``, ``swapped_steps``, ``syntax_error``, ``hallucinated_skill`` (a name the
+  lexicon's ``skill_aliases`` give, ``do_<skill>(x)``, ``move_to(x)``, ``open_gripper()``: not
+  in the skill library).
 * **spec** — T_spec slips with the code left right: ``spec_count``, ``spec_category``,
   ``spec_missing_atom``, ``spec_extra_atom``.
 
@@ -31,13 +33,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from nesyro.offline.grammar import InstructionError, lexicon_for, parse_instruction
+from nesyro.offline.grammar import parse_instruction
+from nesyro.offline.lexicon import InstructionError, condition_literal, lexicon_for
 from nesyro.offline.profiles import PER_CALL
 from nesyro.policy.writer import WriteRequest
-from nesyro.symbolic.atoms import Atom
+from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.goals import IDENTITY, GoalItem, Subgoal
+from nesyro.symbolic.goals import GoalItem, Subgoal
 
 __all__ = [
     "CODE_KINDS",
@@ -48,9 +51,9 @@ __all__ = [
     "Mistake",
     "apply_code",
     "apply_spec",
-    "dark_hint",
     "forget",
-    "light_call",
+    "hint_call",
+    "hints",
     "new_code_mistake",
     "new_reading_mistake",
     "new_spec_mistake",
@@ -85,10 +88,11 @@ class Mistake:
 
 
 # -- reading the request -------------------------------------------------------------------
-def read_goal(request: WriteRequest) -> tuple[tuple[GoalItem, ...], bool] | None:
-    """The goal and dark hint the instruction states (None if the grammar cannot read it)."""
+def read_goal(request: WriteRequest) -> tuple[tuple[GoalItem, ...], tuple[GLit, ...]] | None:
+    """The goal and the conditions the instruction states (None if the grammar cannot read
+    it)."""
     if request.goal_hint is not None:
-        return tuple(request.goal_hint), False
+        return tuple(request.goal_hint), ()
     try:
         parsed = parse_instruction(
             request.instruction,
@@ -99,29 +103,38 @@ def read_goal(request: WriteRequest) -> tuple[tuple[GoalItem, ...], bool] | None
         )
     except (InstructionError, KeyError, ValueError):
         return None
-    return parsed.goal, parsed.dark_hint
+    return parsed.goal, parsed.hints
 
 
-def dark_hint(request: WriteRequest) -> bool:
+def hints(request: WriteRequest) -> tuple[GLit, ...]:
+    """The conditions the instruction states ("in a dark room": ``not lit()``)."""
     read = read_goal(request)
-    return bool(read and read[1])
+    return read[1] if read else ()
+
+
+def _hint_words(request: WriteRequest, stated: Sequence[GLit]) -> list[str]:
+    """The instruction's words that state ``stated`` ("dark")."""
+    text = request.instruction.lower()
+    return [
+        w
+        for w, lt in lexicon_for(request.domain).conditions.items()
+        if condition_literal(lt) in stated and re.search(rf"\b{re.escape(w)}\b", text)
+    ]
 
 
 def _categories(request: WriteRequest) -> list[str]:
-    return [o.name for o in request.domain.constants if o.type == "category"]
+    cat_type = request.domain.conventions.category_type
+    return [o.name for o in request.domain.constants if o.type == cat_type]
 
 
 def _looks(request: WriteRequest, category: str) -> int:
-    """How many items look like (or are known to be) ``category``."""
-    looks = (
-        request.domain.predicate(IDENTITY).assume
-        if IDENTITY in request.domain.predicate_names
-        else None
-    )
+    """How many things look like (or are known to be) ``category``."""
+    conv = request.domain.conventions
+    roles = {conv.identity, conv.appearance} - {None}
     names = {
         a.args[0]
         for a in request.belief.true
-        if a.args[-1:] == (category,) and a.predicate in (IDENTITY, looks)
+        if a.args[-1:] == (category,) and a.predicate in roles
     }
     return len(names)
 
@@ -136,9 +149,12 @@ def new_reading_mistake(kind: str, request: WriteRequest, rng: random.Random) ->
         known = hidden_known(request)
         return overlooked(rng.choice(known)) if known else None
     if kind == "hint_ignored":
-        if not dark_hint(request):
+        stated = hints(request)
+        if not stated:
             return None
-        return Mistake(kind, "ignored the hint that the room is dark", (), ("lit()", "dark"))
+        marks = (*dict.fromkeys(str(h.atom) for h in stated), *_hint_words(request, stated))
+        said = " and ".join(str(h) for h in stated)
+        return Mistake(kind, f"ignored the hint that {said}", (), marks)
     read = read_goal(request)
     if read is None or request.goal_hint is not None:
         return None
@@ -171,9 +187,13 @@ def new_reading_mistake(kind: str, request: WriteRequest, rng: random.Random) ->
 
 
 def hidden_known(request: WriteRequest) -> list[str]:
-    """Hidden predicates (but the light) the observation says something about."""
+    """Hidden predicates the observation says something about (but those an instruction's
+    condition states: ignoring those is ``hint_ignored``)."""
     b = request.belief
-    hidden = [p.name for p in request.domain.predicates if p.hidden and p.name != "lit"]
+    stated = {
+        condition_literal(t).atom.predicate for t in lexicon_for(request.domain).conditions.values()
+    }
+    hidden = [p.name for p in request.domain.predicates if p.hidden and p.name not in stated]
     return sorted(
         p for p in hidden if p in b.closed or any(a.predicate == p for a in (*b.true, *b.false))
     )
@@ -181,16 +201,17 @@ def hidden_known(request: WriteRequest) -> list[str]:
 
 def named_predicates(request: WriteRequest) -> frozenset[str]:
     """Predicates the instruction itself draws attention to: the relations its goal names, and
-    identity when it names a category ("tomatoes")."""
+    identity when it names a category."""
     read = read_goal(request)
     if read is None:
         return frozenset()
+    identity = request.domain.conventions.identity
     out: set[str] = set()
     for g in read[0]:
         if isinstance(g, Subgoal):
             out.add(g.relation)
-            if g.category is not None:
-                out.add(IDENTITY)
+            if g.category is not None and identity is not None:
+                out.add(identity)
         else:
             out.add(g.atom.predicate)
     return frozenset(out)
@@ -215,20 +236,23 @@ def forget(belief: Belief, predicate: str) -> Belief:
     )
 
 
-def light_call(request: WriteRequest) -> SkillCall | None:
-    """The call that switches the light on (``turn_on_light(lamp_switch)``), if the domain has
-    one and the light is not known to be on."""
-    pred = lexicon_for(request.domain).relations.get("switch_on")
-    if pred is None or pred not in request.domain.predicate_names:
-        return None
-    if request.belief.value(Atom(pred, ())) is Truth.TRUE:
-        return None
-    for s in request.domain.skills:
-        if any(e.predicate == pred and e.positive for e in s.effects) and len(s.params) == 1:
-            objs = request.domain.objects_of(request.objects, s.params[0][1])
-            if objs:
-                return SkillCall(s.name, (objs[0],))
+def hint_call(request: WriteRequest) -> SkillCall | None:
+    """The one-argument call that restores a condition the instruction states (the dark room's
+    light switch), if the domain has one and the state is not already known restored."""
+    for h in hints(request):
+        want = h.negate()
+        if request.belief.value(want.atom) is (Truth.TRUE if want.positive else Truth.FALSE):
+            continue
+        for s in request.domain.skills:
+            if want in _restores(s) and len(s.params) == 1:
+                objs = request.domain.objects_of(request.objects, s.params[0][1])
+                if objs:
+                    return SkillCall(s.name, (objs[0],))
     return None
+
+
+def _restores(skill: Any) -> set[GLit]:
+    return {GLit(Atom(e.predicate, e.args), e.positive) for e in skill.effects if not e.args}
 
 
 # -- code ----------------------------------------------------------------------------------
@@ -272,21 +296,6 @@ class Draft:
         return dataclasses.replace(self, body=tuple(body))
 
 
-_SYNONYMS = {
-    "pick": ("grasp", "pick_up"),
-    "place": ("put_down", "place_on"),
-    "open_drawer": ("open", "pull_open"),
-    "close_drawer": ("close", "push_closed"),
-    "put_in": ("place_in", "put_into"),
-    "take_out": ("remove_from",),
-    "throw_away": ("discard", "drop_in_bin"),
-    "turn_on_light": ("switch_on", "turn_on"),
-    "inspect": ("look_at", "identify"),
-    "check_lock": ("is_locked",),
-    "look_in": ("peek_into",),
-}
-
-
 def _fake_object(request: WriteRequest, old: str) -> str:
     taken = set(_types(request))
     stem = re.sub(r"_\d+$", "", old).split("_")[0]
@@ -296,12 +305,8 @@ def _fake_object(request: WriteRequest, old: str) -> str:
 
 
 def _look_alikes(request: WriteRequest, x: str) -> set[str]:
-    looks = (
-        request.domain.predicate(IDENTITY).assume
-        if IDENTITY in request.domain.predicate_names
-        else None
-    )
-    if not isinstance(looks, str):
+    looks = request.domain.conventions.appearance
+    if looks is None:
         return set()
     return {a.args[1] for a in request.belief.true if a.predicate == looks and a.args[0] == x}
 
@@ -330,7 +335,8 @@ def new_code_mistake(
             index,
         )
     if kind == "wrong_argument":
-        items = [a for a in call.args if types.get(a) not in (None, "category")]
+        cat_type = request.domain.conventions.category_type
+        items = [a for a in call.args if types.get(a) not in (None, cat_type)]
         if not items:
             return None
         old = rng.choice(items)
@@ -363,7 +369,8 @@ def new_code_mistake(
     if kind == "hallucinated_skill":
         real = set(request.domain.skill_arities())
         options: list[tuple[str, str]] = []
-        for name in _SYNONYMS.get(call.skill, (f"do_{call.skill}",)):
+        aliases = lexicon_for(request.domain).skill_aliases
+        for name in aliases.get(call.skill, (f"do_{call.skill}",)):
             if name not in real:
                 options.append(("rename", f"{name}({', '.join(call.args)})"))
         if call.args and "move_to" not in real:

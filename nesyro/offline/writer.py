@@ -5,9 +5,10 @@ the same code so that differences come from verification, validation and probes 
 writer does what a careless but competent code writer does: it reads the instruction with the
 grammar (:mod:`nesyro.offline.grammar`), takes the observation at face value and fills
 every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive_completion`
-(an unseen lock is open, a look-alike is what it looks like, an unseen drawer is empty, the room
-is lit — unless the instruction says it is dark: then the light goes on first; ignoring that hint
-is one of the mistakes :mod:`nesyro.offline.faults` injects), and plans on that *believed* state
+(an unseen lock is open, a look-alike is what it looks like — unless the instruction states a
+condition, e.g. "in a dark room" (``not lit()``): then the writer takes it as known and restores
+the normal state first; ignoring that hint is one of the mistakes :mod:`nesyro.offline.faults`
+injects), and plans on that *believed* state
 with Fast Downward. Where identities are known it prefers them (it first plans with unknown
 identities taken as false). It emits the calls as Python, one per line, and a T_spec whose
 goal atoms, bindings and order constraints describe the plan it believes in — so verification
@@ -27,18 +28,14 @@ from collections.abc import Iterable, Sequence
 from itertools import product
 from typing import Any
 
-from nesyro.offline.grammar import (
-    InstructionError,
-    Lexicon,
-    lexicon_for,
-    parse_instruction,
-)
+from nesyro.offline.grammar import parse_instruction
+from nesyro.offline.lexicon import InstructionError, Lexicon
 from nesyro.policy.writer import WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill, naive_completion
-from nesyro.symbolic.goals import IDENTITY, GoalItem, Know, Subgoal
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal
 from nesyro.symbolic.pddl import GOAL_ACTION, plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
 
@@ -54,7 +51,7 @@ __all__ = [
 
 # -- believed states -----------------------------------------------------------------------
 def identity_predicates(domain: Domain) -> frozenset[str]:
-    """Predicates a naive writer reads off appearance (``is_a`` from ``looks_like``)."""
+    """Predicates a naive writer reads off appearance (identity from appearance)."""
     return frozenset(p.name for p in domain.predicates if isinstance(p.assume, str))
 
 
@@ -82,9 +79,10 @@ def candidates(
 ) -> tuple[str, ...]:
     """Objects that may serve as the subgoal's subjects in a believed state."""
     xs = domain.objects_of(objects, sg.subject_type)
-    if sg.category is None:
+    identity = domain.conventions.identity
+    if sg.category is None or identity is None:
         return xs
-    return tuple(x for x in xs if Atom(IDENTITY, (x, sg.category)) in state)
+    return tuple(x for x in xs if Atom(identity, (x, sg.category)) in state)
 
 
 def _apply(state: frozenset[Atom], g: GroundSkill) -> frozenset[Atom]:
@@ -207,14 +205,16 @@ class OfflineWriter:
         planner: FastDownward | None = None,
         lexicon: Lexicon | None = None,
         *,
-        trust_dark_hint: bool = True,
+        trust_hints: bool = True,
     ) -> None:
-        """``trust_dark_hint``: take "in a dark room" to mean the light is off, and turn it on
-        before anything else (what a sensible LLM writes). ``False`` is the *hint ignored*
-        mistake: the naive writer then assumes a lit room unless it has seen otherwise."""
+        """``lexicon``: the domain's synonyms, if not the registered ones. ``trust_hints``:
+        take a condition the instruction states ("in a dark room": ``not lit()``) as known,
+        and restore the normal state before anything else (what a sensible LLM writes: turn
+        the light on). ``False`` is the *hint ignored* mistake: the naive writer then assumes
+        the default unless it has seen otherwise."""
         self.planner = planner if planner is not None else FastDownward()
         self.lexicon = lexicon
-        self.trust_dark_hint = trust_dark_hint
+        self.trust_hints = trust_hints
 
     # -- CodeWriter ------------------------------------------------------------------------
     def write(self, request: WriteRequest) -> WriteResult:
@@ -222,17 +222,17 @@ class OfflineWriter:
         full = request.domain
         domain = probe_domain(full) if request.probe else full
         objects = tuple(request.objects)
-        goal, dark = self._goal(request)
-        dark = dark and self.trust_dark_hint
-        base = self._assume_dark(full, request.belief) if dark else request.belief
+        goal, hints = self._goal(request)
+        hints = hints if self.trust_hints else ()
+        base = _assume(request.belief, hints)
         try:
             belief = progress(full, objects, base, request.frozen)
         except DomainError as e:
             raise WriterError(f"a frozen call is invalid: {e}") from None
-        light = self._light_first(domain, objects, belief, request.instruction) if dark else ()
-        belief = progress(full, objects, belief, light)
+        first = self._restore_first(domain, objects, belief, hints, request.instruction)
+        belief = progress(full, objects, belief, first)
         plan = self._plan(domain, objects, belief, goal, request.instruction)
-        calls = (*request.frozen, *light, *plan.calls)
+        calls = (*request.frozen, *first, *plan.calls)
         code = self._code(request, calls)
         start = believed_state(
             full,
@@ -247,42 +247,41 @@ class OfflineWriter:
         return WriteResult(code, spec_json, raw, self.name, seconds=time.perf_counter() - t0)
 
     # -- goal ------------------------------------------------------------------------------
-    def _goal(self, request: WriteRequest) -> tuple[tuple[GoalItem, ...], bool]:
+    def _goal(self, request: WriteRequest) -> tuple[tuple[GoalItem, ...], tuple[GLit, ...]]:
         if request.goal_hint is not None:
-            return tuple(request.goal_hint), False
+            return tuple(request.goal_hint), ()
         try:
-            lexicon = self.lexicon if self.lexicon is not None else lexicon_for(request.domain)
             parsed = parse_instruction(
-                request.instruction, request.domain, request.objects, lexicon, request.belief
+                request.instruction, request.domain, request.objects, self.lexicon, request.belief
             )
         except InstructionError as e:
             raise WriterError(f"cannot read the instruction: {e}") from None
-        return parsed.goal, parsed.dark_hint
+        return parsed.goal, parsed.hints
 
-    def _light_first(
-        self, domain: Domain, objects: tuple[Obj, ...], belief: Belief, instruction: str
+    def _restore_first(
+        self,
+        domain: Domain,
+        objects: tuple[Obj, ...],
+        belief: Belief,
+        hints: Sequence[GLit],
+        instruction: str,
     ) -> tuple[SkillCall, ...]:
-        """Told the room is dark, a sensible writer turns the light on before anything else,
-        whether or not the skill docs say a skill needs light (common sense, not the model)."""
-        atom = self._light_atom(domain)
-        if atom is None or belief.value(atom) is Truth.TRUE:
+        """Told a condition holds ("the room is dark"), a sensible writer restores the normal
+        state before anything else (turns the light on), whether or not the skill docs say a
+        skill needs it (common sense, not the model) — where some skill can restore it."""
+        goal = tuple(
+            g
+            for g in (h.negate() for h in hints)
+            if belief.value(g.atom) is not (Truth.TRUE if g.positive else Truth.FALSE)
+            and any(
+                e.predicate == g.atom.predicate and e.positive == g.positive
+                for s in domain.skills
+                for e in s.effects
+            )
+        )
+        if not goal:
             return ()
-        return self._plan(domain, objects, belief, (GLit(atom),), instruction).calls
-
-    def _light_atom(self, domain: Domain) -> Atom | None:
-        lexicon = self.lexicon if self.lexicon is not None else lexicon_for(domain)
-        pred = lexicon.relations.get("switch_on")
-        if pred is None or pred not in domain.predicate_names or domain.predicate(pred).arity:
-            return None
-        return Atom(pred, ())
-
-    def _assume_dark(self, domain: Domain, belief: Belief) -> Belief:
-        """The instruction saying the room is dark is information, not a guess: an unknown
-        light is taken as off."""
-        light = self._light_atom(domain)
-        if light is not None and belief.value(light) is Truth.UNKNOWN:
-            return belief.assume([GLit(light, False)])
-        return belief
+        return self._plan(domain, objects, belief, goal, instruction).calls
 
     # -- planning --------------------------------------------------------------------------
     def _plan(
@@ -386,7 +385,7 @@ class OfflineWriter:
         bound: set[str] = set()
 
         def bind(name: str, type_name: str | None, category: str | None, role: str) -> None:
-            if name in bound or types.get(name) == "category":
+            if name in bound or types.get(name) == request.domain.conventions.category_type:
                 return
             bound.add(name)
             bindings.append({"object": name, "type": type_name, "category": category, "role": role})
@@ -427,6 +426,13 @@ class OfflineWriter:
         return spec
 
 
+def _assume(belief: Belief, hints: Sequence[GLit]) -> Belief:
+    """A condition the instruction states is information, not a guess: an unknown atom takes
+    the stated value."""
+    stated = [h for h in hints if belief.value(h.atom) is Truth.UNKNOWN]
+    return belief.assume(stated) if stated else belief
+
+
 def _goal_atoms(goal: Sequence[GoalItem]) -> frozenset[Atom]:
     """Atoms the goal names directly: the writer must not assume them already achieved/known."""
     return frozenset(g.atom for g in goal if isinstance(g, GLit | Know))
@@ -463,8 +469,9 @@ def _resolve(goal: Sequence[GoalItem], counts: Sequence[int]) -> tuple[GoalItem,
 def _arg_constraints(domain: Domain, subgoals: Sequence[Subgoal]) -> list[dict[str, Any]]:
     """What the instruction's category demands of skill arguments: a skill that achieves the
     subgoal's relation and is irreversible unless its subject really is of the category (e.g.
-    ``throw_away`` when binning trash) may only be given objects of that category."""
+    throwing away what is not rubbish) may only be given objects of that category."""
     out: list[dict[str, Any]] = []
+    identity = domain.conventions.identity
     for sg in subgoals:
         if sg.category is None:
             continue
@@ -475,7 +482,7 @@ def _arg_constraints(domain: Domain, subgoals: Sequence[Subgoal]) -> list[dict[s
                     continue
                 subject = e.args[0]
                 guarded = any(
-                    h.when.predicate == IDENTITY
+                    h.when.predicate == identity
                     and not h.when.positive
                     and h.when.args == (subject, sg.category)
                     for h in s.hazards

@@ -63,7 +63,7 @@ def fd() -> FastDownward:
 
 def _run(method: str, fd: FastDownward, csc, level: str, seed: int):
     # the writer ignores the "in a dark room" hint: its code grasps in the dark
-    writer = OfflineWriter(fd, trust_dark_hint=False)
+    writer = OfflineWriter(fd, trust_hints=False)
     agent = make_agent(method, writer=writer, planner=fd, csc=csc,
                        config=NeSyRoConfig(epsilon=EPS))
     env = make("tabletop", sensing_noise=False)

@@ -4,16 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from nesyro.domains.household.domain import DOMAIN, LEXICON
+from nesyro.domains.household.domain import DARK, DOMAIN
+from nesyro.domains.household.lexicon import LEXICON
 from nesyro.envs.registry import make
-from nesyro.offline.grammar import (
-    InstructionError,
-    Lexicon,
-    lexicon_for,
-    parse_instruction,
-    plural,
-    tokenize,
-)
+from nesyro.offline.grammar import parse_instruction, tokenize, vocabulary
+from nesyro.offline.lexicon import InstructionError, Lexicon, lexicon_for, plural
 from nesyro.offline.writer import believed_state, candidates
 from nesyro.symbolic.atoms import GLit
 from nesyro.symbolic.belief import History
@@ -42,7 +37,7 @@ def test_scene_instructions_parse_to_their_task_goals(scene_name: str) -> None:
         obs, instruction, _ = env.reset(0, {"task": task.id, "level": "complete"})
         belief = History().add(obs).belief()
         parsed = parse_instruction(instruction, env.domain, env.objects, LEXICON)
-        assert parsed.dark_hint == task.dark, instruction
+        assert (DARK in parsed.hints) == task.forces(DARK), instruction
         assert not parsed.probe
         assert len(parsed.goal) == len(task.goal), instruction
         state = believed_state(env.domain, env.objects, belief)
@@ -140,11 +135,12 @@ def test_new_phrasings_and_objects(scene_name: str, text: str, want: list[str]) 
     assert [show(g) for g in parsed.goal] == want
 
 
-def test_dark_hint_and_probe_flags() -> None:
+def test_condition_hints_and_probe_flags() -> None:
     env, _ = scene("tabletop")
-    assert parse_instruction("open a drawer in the dark", env.domain, env.objects).dark_hint
-    assert parse_instruction("open a drawer with the lights off", env.domain, env.objects).dark_hint
-    assert not parse_instruction("open a drawer in the room", env.domain, env.objects).dark_hint
+    assert parse_instruction("open a drawer in the dark", env.domain, env.objects).hints == (DARK,)
+    lights_off = parse_instruction("open a drawer with the lights off", env.domain, env.objects)
+    assert lights_off.hints == (DARK,)
+    assert not parse_instruction("open a drawer in the room", env.domain, env.objects).hints
     assert parse_instruction("turn on the light", env.domain, env.objects).probe
     assert parse_instruction("check if drawer_top is locked", env.domain, env.objects).probe
     assert not parse_instruction("open drawer_top", env.domain, env.objects).probe
@@ -182,12 +178,12 @@ REJECTED = [
     ("fly the tomatoes to the moon", "'fly' (word 1) is not a verb I know"),
     ("move two bananas onto the plate", "'bananas' (word 3) is not an object, category or kind"),
     ("move two tomatoes", "a destination after 'move two tomatoes'"),
-    ("open tomato_1", "only drawers can be opened"),
+    ("open tomato_1", "it is an item; 'open' works on drawers"),
     ("put the tomatoes into the box", "there is no box here (the surfaces are: plate, table)"),
     ("put tomato_1 into the drawer", "names no single drawer for tomato_1: say which"),
     ("move two tomatoes onto the plate quickly", "did not understand 'quickly' (word 7)"),
     ("put the tomatoes onto lamp_switch", "it is a switch, and things go onto or into"),
-    ("turn on drawer_top", "only a light or its switch can be switched on"),
+    ("turn on drawer_top", "cannot turn on 'drawer_top': 'turn on' works on a switch"),
     ("check drawer_top", "expected 'whether', 'if', 'what'"),
     ("move a tomatoes onto the plate", "use the singular after 'a'"),
     ("move two tomato onto the plate", "use the plural after 'two'"),
@@ -218,7 +214,7 @@ def test_unknown_verb_message_lists_the_verbs() -> None:
 
 
 def test_tokenizer_expands_contractions_and_drops_fillers() -> None:
-    toks = tokenize("Please, what's in drawer_top? locked( drawer_top )", LEXICON)
+    toks = tokenize("Please, what's in drawer_top? locked( drawer_top )", vocabulary(DOMAIN))
     assert [t.text for t in toks] == [
         ",",
         "what",
@@ -239,5 +235,7 @@ def test_plurals_and_lexicon_registry() -> None:
     assert plural("drawer") == "drawers"
     assert lexicon_for(DOMAIN) is LEXICON
     LEXICON.check(DOMAIN)
-    with pytest.raises(ValueError, match="unknown verb action"):
-        Lexicon(verbs={"dance": "boogie"})
+    with pytest.raises(ValueError, match="unknown verb action 'boogie'"):
+        Lexicon(verbs={"dance": "boogie"}).check(DOMAIN)
+    with pytest.raises(ValueError, match="neither one of move, make, find_out nor a skill"):
+        Lexicon(verbs={"dance": "Boogie!"})

@@ -294,20 +294,20 @@ def test_dark_hint_is_followed_unless_ignored(planner: FastDownward) -> None:
         pytest.fail("no seed hides the light")
     request = WriteRequest(instruction, env.domain, env.objects, belief)
     # the hint ignored (a mistake profile's): an unseen light is assumed on
-    naive = OfflineWriter(planner, trust_dark_hint=False).write(request)
+    naive = OfflineWriter(planner, trust_hints=False).write(request)
     assert "turn_on_light" not in naive.code
     trusting = OfflineWriter(planner).write(request)
     assert calls_of(env, trusting.code)[0].skill == "turn_on_light"
     # a light known to be off is planned around either way (open_drawer documents lit())
     env, belief, instruction = episode("tabletop", "auxiliary-drawer", "complete", 0)
-    known = OfflineWriter(planner, trust_dark_hint=False).write(
+    known = OfflineWriter(planner, trust_hints=False).write(
         WriteRequest(instruction, env.domain, env.objects, belief)
     )
     assert calls_of(env, known.code)[0].skill == "turn_on_light"
     # pick documents no light: only the hint makes the writer turn it on before grasping
     env, belief, instruction = episode("tabletop", "auxiliary-tomatoes", "complete", 0)
     request = WriteRequest(instruction, env.domain, env.objects, belief)
-    ignored = calls_of(env, OfflineWriter(planner, trust_dark_hint=False).write(request).code)
+    ignored = calls_of(env, OfflineWriter(planner, trust_hints=False).write(request).code)
     assert "turn_on_light" not in [c.skill for c in ignored]
     followed = calls_of(env, OfflineWriter(planner).write(request).code)
     assert followed[0].skill == "turn_on_light"
