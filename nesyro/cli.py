@@ -16,7 +16,7 @@ from rich.table import Table
 
 from nesyro.envs.base import TASK_TYPES, Level
 from nesyro.envs.checker import world_domain
-from nesyro.envs.registry import make, names
+from nesyro.envs.registry import make, names, spec
 from nesyro.offline.profiles import FAULTS_HELP
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.pddl import plan_calls, planning_task
@@ -56,7 +56,9 @@ def envs_cmd(
         data.append(
             {
                 "env": name,
-                "description": getattr(getattr(env, "scene", None), "description", ""),
+                "domain": spec(name).domain.name,
+                "description": getattr(getattr(env, "scene", None), "description", "")
+                or spec(name).doc,
                 "tasks": [
                     {
                         "id": t.id,
@@ -73,7 +75,8 @@ def envs_cmd(
         print(json.dumps({"environments": data, "levels": levels}, indent=2))
         return
     for env_data in data:
-        table = Table(title=f"{env_data['env']} — {env_data['description']}", title_justify="left")
+        title = f"{env_data['env']} ({env_data.get('domain', '?')}) — {env_data['description']}"
+        table = Table(title=title, title_justify="left")
         for col in ("task type", "id", "instruction", "probe target"):
             table.add_column(col)
         order = {t: i for i, t in enumerate(TASK_TYPES)}
