@@ -171,6 +171,19 @@ class _Reader:
         except DomainError as e:
             raise self.pddl_error(str(e)) from None
 
+    def unique(self, elements: Iterable[Any], what: str) -> dict[str, Any]:
+        """Elements by nesyro name; two PDDL names that normalise alike are refused."""
+        out: dict[str, Any] = {}
+        for e in sorted(elements, key=lambda e: str(e.name)):
+            n = self.name(e.name, what)
+            if n in out:
+                raise self.pddl_error(
+                    f"{what}s {out[n].name} and {e.name} both read as {n!r} (names are "
+                    "lower-cased, '-' becomes '_'): rename one"
+                )
+            out[n] = e
+        return out
+
     def section(self, key: str, known: Sequence[str], keys: Sequence[str]) -> dict[str, Any]:
         """An annotation table of named entries, keys normalised, each entry checked."""
         raw = self.notes.get(key, {})
@@ -266,7 +279,7 @@ class _Reader:
         return tuple(sorted(out))
 
     def predicates(self, types: Sequence[str]) -> tuple[Predicate, ...]:
-        by_name = {self.name(p.name, "predicate"): p for p in self.p.predicates}
+        by_name = self.unique(self.p.predicates, "predicate")
         notes = self.section("predicates", tuple(sorted(by_name)), _PREDICATE_KEYS)
         order = [*notes, *sorted(set(by_name) - set(notes))]
         out = []
@@ -334,7 +347,7 @@ class _Reader:
     def skills(
         self, types: Sequence[str], preds: Sequence[str], constants: set[str]
     ) -> tuple[Skill, ...]:
-        by_name = {self.name(a.name, "action"): a for a in self.p.actions}
+        by_name = self.unique(self.p.actions, "action")
         notes = self.section("actions", tuple(sorted(by_name)), _ACTION_KEYS)
         order = [*notes, *sorted(set(by_name) - set(notes))]
         return tuple(

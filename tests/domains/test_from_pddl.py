@@ -245,6 +245,8 @@ def test_a_hand_written_strips_domain_with_annotated_hazard(
         (LAB_PDDL, LAB_TOML + '\n[actions.sniff.extra]\n', ["lab.toml", "unknown key 'extra'"]),
         (LAB_PDDL.replace("(:action sniff", "(:action sniff (("), LAB_TOML,
          ["lab.pddl", "cannot parse the PDDL domain"]),
+        (LAB_PDDL.replace("(burnt))", "(burnt) (gripper_free))", 1), LAB_TOML,
+         ["lab.pddl", "gripper-free and gripper_free both read as 'gripper_free'"]),
         (LAB_PDDL, LAB_TOML.replace("probe_safe = true", 'probe_safe = "yes"'),
          ["lab.toml", "[actions.sniff] probe_safe must be true or false"]),
         (LAB_PDDL, LAB_TOML + '\n[[actions.sniff.hazards]]\nwhen = "burnt()"\nmessage = "m"\n'
