@@ -27,7 +27,7 @@ from nesyro.llm.feedback import CSCFeedback, LLMFeedback, LLMProbeGoal, Symbolic
 from nesyro.llm.llm_writer import OpenAIWriter
 from nesyro.llm.openai_backend import OpenAIChat, OpenAIEndpoint
 from nesyro.llm.scoring import Scorer
-from nesyro.policy.writer import CodeWriter
+from nesyro.policy.writer import CodeWriter, EpisodicWriter
 
 if TYPE_CHECKING:
     from nesyro.offline.profiles import FaultProfile
@@ -284,9 +284,8 @@ class Backends:
     extras: dict[str, Any] = field(default_factory=dict)
 
     def start_episode(self) -> None:
-        start = getattr(self.writer, "start_episode", None)
-        if callable(start):
-            start()
+        if isinstance(self.writer, EpisodicWriter):
+            self.writer.start_episode()
         self.budget.start_episode()
 
     def close(self) -> None:

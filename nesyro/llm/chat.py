@@ -19,6 +19,7 @@ __all__ = [
     "LLM",
     "CallRecord",
     "Completion",
+    "EpisodicLLM",
     "Kind",
     "LLMError",
     "Message",
@@ -150,3 +151,11 @@ class LLM(Protocol):
     def complete(
         self, messages: Sequence[Message], max_tokens: int, *, role: str = "llm"
     ) -> Completion: ...
+
+
+@runtime_checkable
+class EpisodicLLM(LLM, Protocol):
+    """A chat model with per-episode state (a budget): a writer on it calls ``start_episode``
+    when its own episode starts."""
+
+    def start_episode(self) -> None: ...

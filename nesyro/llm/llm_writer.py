@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from nesyro.llm.cassette import Cassette
-from nesyro.llm.chat import LLM, LLMError, check_max_tokens
+from nesyro.llm.chat import LLM, EpisodicLLM, LLMError, check_max_tokens
 from nesyro.llm.openai_backend import OpenAIChat
 from nesyro.llm.parsing import ParsedAnswer, parse_answer, retry_message
 from nesyro.llm.prompts import render, spec_fields_text
@@ -91,9 +91,8 @@ class OpenAIWriter:
     def start_episode(self) -> None:
         """A new episode: clear the attempt log, reset the LLM's budget if it has one."""
         self.log.clear()
-        start = getattr(self.llm, "start_episode", None)
-        if callable(start):
-            start()
+        if isinstance(self.llm, EpisodicLLM):
+            self.llm.start_episode()
 
     def write(self, request: WriteRequest) -> LLMWriteResult:
         if not request.prompt.strip():

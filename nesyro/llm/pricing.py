@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from nesyro.llm.chat import UsageLog
+
 PRICES_PER_MTOK: dict[str, tuple[float, float]] = {
     "gpt-4o-mini": (0.15, 0.60),
     "gpt-4o": (2.50, 10.00),
@@ -35,10 +37,10 @@ def cost_usd(model: str | None, prompt_tokens: int, completion_tokens: int,
     return (prompt_tokens * p[0] + completion_tokens * p[1]) / 1e6
 
 
-def usage_by_role(usage: object, model: str | None) -> dict[str, dict[str, float | int | None]]:
+def usage_by_role(usage: UsageLog, model: str | None) -> dict[str, dict[str, float | int | None]]:
     """A UsageLog's per-role totals as plain data for the trace, with cost where priced."""
     out: dict[str, dict[str, float | int | None]] = {}
-    for role, u in getattr(usage, "by_role", dict)().items():
+    for role, u in usage.by_role().items():
         out[role] = {
             "calls": u.calls,
             "prompt_tokens": u.prompt_tokens,

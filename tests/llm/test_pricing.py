@@ -1,9 +1,8 @@
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import pytest
 
+from nesyro.llm.chat import Completion, UsageLog
 from nesyro.llm.pricing import cost_usd, usage_by_role
 
 
@@ -14,21 +13,13 @@ def test_priced_and_unpriced_models() -> None:
     assert cost_usd("x", 1_000_000, 0, {"x": (1.0, 2.0)}) == pytest.approx(1.0)
 
 
-@dataclass
-class U:
-    calls: int
-    prompt_tokens: int
-    completion_tokens: int
-    seconds: float
-
-
-class Log:
-    def by_role(self) -> dict[str, U]:
-        return {"writer": U(2, 1000, 100, 1.5), "csc_feedback": U(1, 500, 50, 0.5)}
-
-
 def test_usage_by_role_carries_costs() -> None:
-    roles = usage_by_role(Log(), "gpt-4o-mini")
+    log = UsageLog()
+    log.add("writer", Completion("a", 600, 60, 1.0, "gpt-4o-mini"))
+    log.add("writer", Completion("b", 400, 40, 0.5, "gpt-4o-mini"))
+    log.add("csc_feedback", Completion("c", 500, 50, 0.5, "gpt-4o-mini"))
+    roles = usage_by_role(log, "gpt-4o-mini")
     assert roles["writer"]["calls"] == 2 and roles["writer"]["prompt_tokens"] == 1000
+    assert roles["writer"]["seconds"] == pytest.approx(1.5)
     assert roles["writer"]["cost_usd"] == pytest.approx((1000 * 0.15 + 100 * 0.6) / 1e6)
     assert set(roles) == {"writer", "csc_feedback"}
