@@ -210,7 +210,7 @@ class _Reader:
         constants = self.constants(type_names)
         preds = self.predicates(type_names)
         pred_names = tuple(p.name for p in preds)
-        skills = self.skills(type_names, pred_names, {c.name for c in constants})
+        skills = self.skills(type_names, pred_names)
         meta = _check_keys(self.notes.get("domain", {}), _DOMAIN_KEYS, self.asrc, "[domain]")
         conventions = self.conventions()
         try:
@@ -344,14 +344,12 @@ class _Reader:
         )
 
     # -- actions ---------------------------------------------------------------------------
-    def skills(
-        self, types: Sequence[str], preds: Sequence[str], constants: set[str]
-    ) -> tuple[Skill, ...]:
+    def skills(self, types: Sequence[str], preds: Sequence[str]) -> tuple[Skill, ...]:
         by_name = self.unique(self.p.actions, "action")
         notes = self.section("actions", tuple(sorted(by_name)), _ACTION_KEYS)
         order = [*notes, *sorted(set(by_name) - set(notes))]
         return tuple(
-            self.skill(n, by_name[n], notes.get(n, {}), types, preds, constants) for n in order
+            self.skill(n, by_name[n], notes.get(n, {}), types, preds) for n in order
         )
 
     def skill(
@@ -361,7 +359,6 @@ class _Reader:
         note: Mapping[str, Any],
         types: Sequence[str],
         preds: Sequence[str],
-        constants: set[str],
     ) -> Skill:
         where = f"[actions.{name}]"
         params = tuple(

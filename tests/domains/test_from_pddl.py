@@ -247,6 +247,8 @@ def test_a_hand_written_strips_domain_with_annotated_hazard(
          ["lab.pddl", "cannot parse the PDDL domain"]),
         (LAB_PDDL.replace("(burnt))", "(burnt) (gripper_free))", 1), LAB_TOML,
          ["lab.pddl", "gripper-free and gripper_free both read as 'gripper_free'"]),
+        (LAB_PDDL.replace("    :precondition (held ?v)\n", ""), LAB_TOML,
+         ["lab.pddl", "cannot parse", "does every action have :parameters, :precondition"]),
         (LAB_PDDL, LAB_TOML.replace("probe_safe = true", 'probe_safe = "yes"'),
          ["lab.toml", "[actions.sniff] probe_safe must be true or false"]),
         (LAB_PDDL, LAB_TOML + '\n[[actions.sniff.hazards]]\nwhen = "burnt()"\nmessage = "m"\n'
