@@ -23,9 +23,9 @@ from nesyro.domains.household.tabletop import SCENE
 from nesyro.domains.pddl_io import PDDLError, to_annotations, to_pddl
 from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.offline.writer import OfflineWriter
-from nesyro.symbolic.atoms import Atom, GLit, Obj
+from nesyro.symbolic.atoms import Atom, GLit, Obj, lit
 from nesyro.symbolic.belief import Belief
-from nesyro.symbolic.domain import Domain
+from nesyro.symbolic.domain import Domain, Hazard, Predicate, Skill, TypeDef
 from nesyro.symbolic.goals import Know
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
@@ -81,6 +81,32 @@ def test_household_round_trips_through_pddl_and_toml(loaded: Domain) -> None:
     assert {p.name for p in loaded.predicates if p.hidden} == {
         "in_drawer", "is_a", "locked", "empty", "lit"
     }
+
+
+def test_several_hazards_on_one_skill_round_trip_in_order() -> None:
+    """First hazard wins: the later guard carries the earlier condition's negation."""
+    d = Domain(
+        "boxes",
+        (TypeDef("box"),),
+        (
+            *(Predicate(n, (("?b", "box"),)) for n in ("opened", "fragile", "hot", "broken")),
+            Predicate("burnt", (), hidden=True, prior=0.2),
+        ),
+        (
+            Skill("open_box", (("?b", "box"),), "Open box b.", pre=(lit("not opened(?b)"),),
+                  effects=(lit("opened(?b)"),),
+                  hazards=(Hazard(lit("fragile(?b)"), (lit("broken(?b)"),), "crushed it"),
+                           Hazard(lit("not hot(?b)"), (lit("burnt()"), lit("opened(?b)")),
+                                  "it was cold", documented=False))),
+            Skill("poke", (("?b", "box"),), "Poke box b.",
+                  hazards=(Hazard(lit("fragile(?b)"), (lit("broken(?b)"),), "poked through"),)),
+        ),
+    )
+    text = to_pddl(d)
+    assert "(when (and (not (fragile ?b)) (hot ?b)) (opened ?b))" in text
+    assert "(when (and (not (fragile ?b)) (not (hot ?b))) (and (burnt) (opened ?b)))" in text
+    DomainParser()(text)
+    assert from_pddl(text, to_annotations(d)) == d
 
 
 def test_exported_hazards_mean_the_same_to_a_pddl_planner(planner: FastDownward) -> None:
