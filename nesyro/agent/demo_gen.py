@@ -205,6 +205,7 @@ def _pool(envs: Sequence[SymbolicEnv], seed: int) -> dict[str, dict[str, list[De
     held over an open, empty drawer) earns extra rounds until it shows or the rounds run out.
     """
     seen: dict[Demo, str] = {}
+    walks = 0
     for round_ in range(_MAX_ROUNDS):
         for env in envs:
             for task in sorted(t.id for t in env.tasks()):
@@ -215,10 +216,17 @@ def _pool(envs: Sequence[SymbolicEnv], seed: int) -> dict[str, dict[str, list[De
                         if world_of(env, task, walk_seed) in measured:
                             continue
                         rng = random.Random(f"nesyro-demos:{seed}:{env.name}:{task}:{level}:{s}")
+                        walks += 1
                         for t in _walk(env, task, level, walk_seed, rng):
                             seen.setdefault(t.demo, t.kind)
         if not _missing(envs[0].domain, seen):
             break
+    if not walks:
+        raise ValueError(
+            f"every seeded layout of {', '.join(e.name for e in envs)} repeats one the "
+            f"benchmark measures on (seeds below {BENCHMARK_SEEDS}): the scenes need more "
+            "hidden-state variety for demonstrations"
+        )
     pool: dict[str, dict[str, list[Demo]]] = {}
     for demo, kind in seen.items():
         pool.setdefault(demo.skill, {}).setdefault(kind, []).append(demo)

@@ -99,6 +99,7 @@ DOMAIN = Domain(
 )
 
 CRATES = ("crate_1", "crate_2", "crate_3")
+DOCKS = ("dock_1", "dock_2", "dock_3")
 SEALED = GLit(Atom("sealed", ("crate_3",)))
 
 
@@ -106,16 +107,16 @@ def build(rng: random.Random, task: Task) -> World:
     objects = (
         *(Obj(c, "crate") for c in CRATES),
         Obj("shelf_a", "shelf"),
-        Obj("dock_1", "dock"),
+        *(Obj(d, "dock") for d in DOCKS),
     )
     state = {Atom("forks_free")}
     for c, k in zip(CRATES, ("fruit", "fruit", "tools"), strict=True):
-        state |= {Atom("stands", (c, "dock_1")), Atom("tagged", (c, k))}
+        state |= {Atom("stands", (c, rng.choice(DOCKS))), Atom("tagged", (c, k))}
+        if rng.random() < 0.4:
+            state.add(Atom("sealed", (c,)))
     real = rng.sample(CRATES[:2], 1)
     state |= {Atom("holds_kind", (c, "fruit")) for c in real}
     state.add(Atom("holds_kind", ("crate_3", "tools")))
-    if rng.random() < 0.5:
-        state.add(Atom("sealed", ("crate_1",)))
     return World(tuple(sorted(objects)), frozenset(state))
 
 
