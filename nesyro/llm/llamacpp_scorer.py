@@ -200,6 +200,7 @@ class LlamaCppScorer:
         n_threads: int | None = None,
         *,
         use_extra_buffers: bool = False,
+        n_seq_max: int = 1,
     ) -> None:
         """Load the model.
 
@@ -207,6 +208,7 @@ class LlamaCppScorer:
             model_path: GGUF file; ``None`` = the embedded Gemma 3 270M.
             n_ctx: context window in tokens (prefix + continuation must fit).
             n_threads: CPU threads; ``None`` = :func:`_default_threads` (1 on 2 cores).
+            n_seq_max: sequences the KV cache holds (1: the scorer itself uses one).
             use_extra_buffers: let llama.cpp repack weights / use AMX. Faster on
                 hardware where it works, a hard crash on VMs that advertise AMX
                 without enabling it, hence off unless asked for.
@@ -243,7 +245,12 @@ class LlamaCppScorer:
         cparams.n_ctx = n_ctx
         cparams.n_batch = self._n_batch
         cparams.n_ubatch = self._n_batch
-        cparams.n_seq_max = 1
+        # More than one sequence only for experiments (benchmarks/bench_csc_batch.py): scoring
+        # a pass's stems as parallel sequences was measured not to pay here, see there.
+        self.n_seq_max = n_seq_max
+        cparams.n_seq_max = n_seq_max
+        if n_seq_max > 1 and hasattr(cparams, "kv_unified"):
+            cparams.kv_unified = True  # the sequences share the prefix's cells and all of n_ctx
         cparams.n_threads = threads
         cparams.n_threads_batch = threads
         cparams.no_perf = True
@@ -273,7 +280,7 @@ class LlamaCppScorer:
             if lib.llama_vocab_get_add_bos(self._vocab)
             else None
         )
-        self._batch = lib.llama_batch_init(self._n_batch, 0, 1)
+        self._batch = lib.llama_batch_init(self._n_batch, 0, n_seq_max)
 
         # Cache state: tokens whose K/V are in llama.cpp's cache (positions
         # 0..len-1), the prefix of the last call and its next-token logits.
