@@ -37,13 +37,18 @@ DEFAULT_CHAT_TOKENS = 256
 
 
 class RequestError(Exception):
+    """A request the server answers with an OpenAI-style error body and this HTTP status."""
+
     def __init__(self, status: int, message: str, code: str = "invalid_request_error") -> None:
         super().__init__(message)
         self.status, self.message, self.code = status, message, code
 
 
-@dataclass
+@dataclass(frozen=True)
 class ServerConfig:
+    """What the server serves: the model name clients must send, the chat markup, the bearer
+    key it requires (None: any), and the cap on ``max_tokens``."""
+
     model_name: str
     chat_format: str = "gemma"
     api_key: str | None = None
