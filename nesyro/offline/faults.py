@@ -367,13 +367,13 @@ def _heed_hint(draft: mk.Draft, request: WriteRequest) -> mk.Draft:
 Injected = tuple[str, int, str] | None
 
 
-def _new_indices(code: _Code, request: WriteRequest) -> list[int]:
+def _new_positions(code: _Code, request: WriteRequest) -> list[int]:
     return list(range(len(request.frozen), len(code.calls)))
 
 
 def _unknown_object(code: _Code, request: WriteRequest, rng: random.Random) -> Injected:
-    """Replace an argument with a plausible name that is not in the scene (``drawer``)."""
-    spots = [(i, k) for i in _new_indices(code, request) for k in range(len(code.calls[i].args))]
+    """Replace an argument with a plausible name that is not in the scene (its bare stem)."""
+    spots = [(i, k) for i in _new_positions(code, request) for k in range(len(code.calls[i].args))]
     if not spots:
         return None
     i, k = rng.choice(spots)
@@ -391,8 +391,8 @@ def _unknown_object(code: _Code, request: WriteRequest, rng: random.Random) -> I
 
 def _wrong_argument(code: _Code, request: WriteRequest, rng: random.Random) -> Injected:
     """Swap one object for another of the same type throughout the new calls — preferably its
-    look-alike (an item that looks like the same category), else e.g. a different drawer."""
-    new = _new_indices(code, request)
+    look-alike (a thing that looks like the same category), else another of its type."""
+    new = _new_positions(code, request)
     types = {o.name: o.type for o in request.objects}
     used = [a for i in new for a in code.calls[i].args if a in types]
     if not used:
@@ -429,7 +429,7 @@ def _wrong_argument(code: _Code, request: WriteRequest, rng: random.Random) -> I
 
 def _links(code: _Code, request: WriteRequest) -> list[tuple[int, int]]:
     state = believed_state(request.domain, request.objects, request.belief)
-    new = set(_new_indices(code, request))
+    new = set(_new_positions(code, request))
     return [
         (i, j)
         for i, j, _ in causal_links(request.domain, request.objects, state, code.calls)
@@ -438,8 +438,8 @@ def _links(code: _Code, request: WriteRequest) -> list[tuple[int, int]]:
 
 
 def _missing_step(code: _Code, request: WriteRequest, rng: random.Random) -> Injected:
-    """Drop a call that a later call depends on (the ``open_drawer`` before ``put_in``)."""
-    new = _new_indices(code, request)
+    """Drop a call that a later call depends on (an ``open`` before a ``put`` into it)."""
+    new = _new_positions(code, request)
     if not new:
         return None
     needed = sorted({i for i, _ in _links(code, request)})
@@ -450,7 +450,7 @@ def _missing_step(code: _Code, request: WriteRequest, rng: random.Random) -> Inj
 
 def _swapped_steps(code: _Code, request: WriteRequest, rng: random.Random) -> Injected:
     """Swap two adjacent calls, preferably where the second depends on the first."""
-    new = _new_indices(code, request)
+    new = _new_positions(code, request)
     pairs = [(i, i + 1) for i in new if i + 1 < len(code.calls)]
     if not pairs:
         return None
@@ -463,7 +463,7 @@ def _swapped_steps(code: _Code, request: WriteRequest, rng: random.Random) -> In
 
 def _syntax_error(code: _Code, request: WriteRequest, rng: random.Random) -> Injected:
     """Leave a parenthesis open on one call's line."""
-    new = _new_indices(code, request)
+    new = _new_positions(code, request)
     if not new:
         return None
     i = rng.choice(new)

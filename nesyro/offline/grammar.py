@@ -218,7 +218,9 @@ def _purpose(skill: Skill) -> Lit | None:
 
 
 def _a(word: str) -> str:
-    return f"an {word}" if word[:1] in "aeiou" else f"a {word}"
+    """``a``/``an`` by the first sound, as spelt ("an item", "a utensil", "an umbrella")."""
+    yoo = word[:1] == "u" and word[1:2] not in tuple("aeiou") and word[2:3] in tuple("aeiou")
+    return f"an {word}" if word[:1] in tuple("aeiou") and not yoo else f"a {word}"
 
 
 def _pred_word(pred: str) -> str:

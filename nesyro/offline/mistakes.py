@@ -376,7 +376,9 @@ def new_code_mistake(
         if call.args and "move_to" not in real:
             options.append(("before", f"move_to({call.args[0]})"))
         adds = {e.atom.predicate for e in _effects(request, call) if e.positive}
-        releases, grips = "hand_empty" in adds, "holding" in adds
+        pairs = _grip_pairs(request.domain)
+        releases = any(free in adds for _, free in pairs)
+        grips = any(held in adds for held, _ in pairs)
         if releases and "open_gripper" not in real:
             options.append(("after", "open_gripper()"))
         if grips and "close_gripper" not in real:
@@ -393,6 +395,21 @@ def new_code_mistake(
             index,
         )
     raise ValueError(f"unknown code mistake {kind!r}")
+
+
+def _grip_pairs(domain: Any) -> set[tuple[str, str]]:
+    """``(held, free)`` predicate pairs of a gripper, read off the skills: one skill makes
+    ``held(x)`` true and ``free()`` false (a grasp), another the reverse (a release)."""
+    grasp: set[tuple[str, str]] = set()
+    release: set[tuple[str, str]] = set()
+    for s in domain.skills:
+        pos = {e.predicate for e in s.effects if e.positive and len(e.args) == 1}
+        neg = {e.predicate for e in s.effects if not e.positive and len(e.args) == 1}
+        pos0 = {e.predicate for e in s.effects if e.positive and not e.args}
+        neg0 = {e.predicate for e in s.effects if not e.positive and not e.args}
+        grasp |= {(h, f) for h in pos for f in neg0}
+        release |= {(h, f) for h in neg for f in pos0}
+    return grasp & release
 
 
 def _effects(request: WriteRequest, call: SkillCall) -> tuple[Any, ...]:

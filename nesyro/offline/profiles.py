@@ -211,8 +211,8 @@ LLM = FaultProfile(
         "hazards and sensing noise (issue 9 part 1). Per-call rates sum to 0.03, so a ten-call "
         "plan errs in a call about one time in four; the per-write reading mistakes hit one-call "
         "plans as hard. What the observation reports about a hidden property the instruction "
-        "does not mention (a lock, a drawer's contents) is overlooked in 32 % of writes each, one "
-        "it does mention (identity, when it says 'tomatoes') in 3 %. Reproduce with "
+        "does not mention (a lock, a container's contents) is overlooked in 32 % of writes each, "
+        "one it does mention (identity, when it names a category) in 3 %. Reproduce with "
         "benchmarks/bench_writer_profile.py."
     ),
 )

@@ -239,3 +239,35 @@ def test_plurals_and_lexicon_registry() -> None:
         Lexicon(verbs={"dance": "boogie"}).check(DOMAIN)
     with pytest.raises(ValueError, match="neither one of move, make, find_out nor a skill"):
         Lexicon(verbs={"dance": "Boogie!"})
+
+
+FREE_PHRASINGS = [
+    "carry a pair of tomatoes over to the plate",
+    "bring a couple of tomatoes to the plate",
+    "please transfer two tomato items onto the plate",
+    "take 2 tomatoes over onto the plate",
+]
+
+
+@pytest.mark.parametrize("text", FREE_PHRASINGS)
+def test_free_phrasings_parse_to_the_tasks_goal(text: str) -> None:
+    """``--instruction`` phrasings: the same goal as the task's own instruction."""
+    env = make("tabletop")
+    task = next(t for t in env.tasks() if t.id == "relocation-tomatoes")
+    obs, _, _ = env.reset(0, {"task": task.id, "level": "high"})
+    parsed = parse_instruction(text, env.domain, env.objects, belief=History().add(obs).belief())
+    key = [(g.relation, g.subject_type, g.count, g.category, g.target) for g in parsed.goal]
+    assert key == [(g.relation, g.subject_type, g.count, g.category, g.target) for g in task.goal]
+    assert not parsed.hints and not parsed.probe
+
+
+def test_the_grammar_imports_no_domain() -> None:
+    """The generic layer names no domain: the household words come in by registration."""
+    from pathlib import Path
+
+    import nesyro.offline.grammar as grammar
+    import nesyro.offline.lexicon as lexicon
+
+    for module in (grammar, lexicon):
+        source = Path(str(module.__file__)).read_text(encoding="utf-8")
+        assert "nesyro.domains" not in source and "household" not in source
