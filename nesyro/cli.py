@@ -206,13 +206,32 @@ def _print_roles(roles: dict[str, dict[str, Any]]) -> None:
     out.print(table)
 
 
+def _methods_help() -> str:
+    from nesyro.agent.methods import METHODS
+
+    return "method: " + ", ".join(METHODS.ids())
+
+
 @app.command("run")
 def run_cmd(
     env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
-    task: Annotated[str, typer.Option(help="task id or instruction")] = "longhorizon-die",
+    task: Annotated[
+        str | None,
+        typer.Option(
+            help="task id or instruction; judged on its goal (default: longhorizon-die, "
+            "unless --instruction is given alone)"
+        ),
+    ] = None,
+    instruction: Annotated[
+        str | None,
+        typer.Option(
+            help="what the writer is told, in any phrasing; with --task the episode is judged "
+            "on that task's goal, without one it is not judged"
+        ),
+    ] = None,
     level: Annotated[str, typer.Option(help="high, low, stochastic or complete")] = "high",
     seed: Annotated[int, typer.Option(help="episode seed")] = 0,
-    method: Annotated[str, typer.Option(help="nesyro, cap, lemur, nesyro-no-lc, ...")] = "nesyro",
+    method: Annotated[str, typer.Option(help=_methods_help())] = "nesyro",
     epsilon: Annotated[float | None, typer.Option(help="NeSyConf threshold ε")] = None,
     faults: Annotated[
         str,
@@ -273,34 +292,37 @@ def run_cmd(
     ] = False,
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
-    from nesyro.agent.build import METHODS, make_agent, needs_csc
+    from nesyro.agent.build import make_agent
+    from nesyro.agent.calibrate import epsilon_for
     from nesyro.agent.csc import CommonSenseConfidence
     from nesyro.agent.demos import DemoRetriever
     from nesyro.agent.live import LivePrinter
-    from nesyro.agent.pipeline import DEFAULT_EPSILON, NeSyRoConfig
+    from nesyro.agent.methods import METHODS
+    from nesyro.agent.pipeline import NeSyRoConfig
+    from nesyro.agent.trace import EpisodeStatus
     from nesyro.agent.validation import LC_MODES
     from nesyro.config import resolve
+    from nesyro.envs.base import RecordEpisodes
     from nesyro.llm.backends import from_settings
-    from nesyro.llm.cassette import CassetteMiss
     from nesyro.llm.pricing import usage_by_role
     from nesyro.llm.scoring import ScorerUnavailable
     from nesyro.policy.writer import WriterError
 
     if method not in METHODS:
-        _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
+        _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS.ids())}")
     if lc not in LC_MODES:
         _fail(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
+    if instruction is not None and not instruction.strip():
+        _fail("--instruction is empty")
+    if task is None and instruction is None:
+        task = "longhorizon-die"
     try:
         environment = make(env)
-        if (video or frames) and not hasattr(environment, "start_recording"):
-            raise ValueError(
-                f"--video and --frames need a physics environment (mujoco-tabletop): only "
-                f"physics envs render, and {env!r} is symbolic"
-            )
         Level.parse(level)
-        environment.reset(seed, {"task": task, "level": level})  # validates task and level
+        # validates task and level
+        environment.reset(seed, {"level": level, **({"task": task} if task else {})})
         if video or frames:
-            environment.start_recording(frames_dir=frames, video=video)  # type: ignore[attr-defined]
+            environment = RecordEpisodes(environment, video=video, frames_dir=frames)
         planner = FastDownward(timeout_s=30.0)
         settings = resolve(
             config,
@@ -314,18 +336,22 @@ def run_cmd(
             max_llm_calls=max_llm_calls,
             epsilon=epsilon,
         )
-        need = needs_csc(method) and not no_csc and settings.csc.model != "none"
+        need = METHODS.get(method).uses_csc and not no_csc and settings.csc.model != "none"
         with err.status("loading the language models …"):
             backends = from_settings(
                 settings, planner=planner, need_csc=need, fault_rate=faults, seed=seed
             )
-        csc = CommonSenseConfidence(backends.scorer, DemoRetriever()) if backends.scorer else None
-        if show_episode and not quiet:
+        csc = (
+            CommonSenseConfidence(backends.scorer, DemoRetriever.for_env(env))
+            if backends.scorer
+            else None
+        )
+        if show_episode and not quiet and task is not None:
             _print_episode(episode_data(env, task, level, seed, 30.0), brief=True)
     except (ValueError, PlannerUnavailable, ScorerUnavailable, RuntimeError, WriterError) as e:
         _fail(str(e).splitlines()[0] if str(e) else type(e).__name__)
         return
-    printer = LivePrinter(out)
+    printer = LivePrinter(out, errors=err)
     run_s = settings.run
     agent = make_agent(
         method,
@@ -333,7 +359,7 @@ def run_cmd(
         planner=planner,
         csc=csc,
         config=NeSyRoConfig(
-            epsilon=DEFAULT_EPSILON if run_s.epsilon is None else run_s.epsilon,
+            epsilon=epsilon_for(env) if run_s.epsilon is None else run_s.epsilon,
             max_verify_rounds=run_s.max_verify_rounds or 3,
             max_depth=3 if run_s.max_depth is None else run_s.max_depth,
             max_probes=12 if run_s.max_probes is None else run_s.max_probes,
@@ -343,19 +369,17 @@ def run_cmd(
         feedback=backends.feedback if settings.llm.writer != "offline" else None,
     )
     try:
-        result = agent.run(environment, task, level, seed, noise)
+        # an error (an endpoint failure, a cassette miss) ends the episode with status error
+        result = agent.run(environment, task, level, seed, noise, instruction=instruction)
         result.costs.roles = usage_by_role(
             backends.usage, settings.llm.model or settings.llm.writer
         )
         if result.costs.roles:
             _print_roles(result.costs.roles)
-    except CassetteMiss as e:
-        _fail(str(e).splitlines()[0])
-        return
     finally:
         backends.close()
-        if video or frames:
-            rec = environment.stop_recording()  # type: ignore[attr-defined]
+        if isinstance(environment, RecordEpisodes):
+            rec = environment.close()
             if rec.frames_dir is not None:
                 err.print(f"{rec.frames} frames written to {rec.frames_dir}")
             if video and rec.video is None:
@@ -372,9 +396,9 @@ def run_cmd(
             fh.write(result.dumps())
         err.print(f"trace written to {trace}")
     if view_page:
-        _write_run_view(result, trace, task, level, seed)
-    if result.status == "error":
-        raise typer.Exit(1)
+        _write_run_view(result, trace, task or "instruction", level, seed)
+    if result.status == EpisodeStatus.ERROR:
+        raise typer.Exit(1)  # the error itself went to stderr with the summary
 
 
 def _write_run_view(result: Any, trace: str | None, task: str, level: str, seed: int) -> None:
@@ -449,19 +473,20 @@ def calibrate_cmd(
     env: Annotated[str, typer.Option(help="environment to calibrate on")] = "tabletop",
     probes: Annotated[int, typer.Option(help="groundings per skill")] = 5,
     output: Annotated[
-        str | None, typer.Option(help="where to write ε (default: the package's data/epsilon.json)")
+        str | None, typer.Option(help="where to write ε (default: the environment's epsilon_path)")
     ] = None,
 ) -> None:
     """Set ε on calibration seeds: CSC of grounded skills, conformal threshold (or quartile)."""
     from nesyro.agent.build import default_csc
-    from nesyro.agent.calibrate import calibrate, package_epsilon_path
+    from nesyro.agent.calibrate import calibrate, epsilon_path
     from nesyro.llm.scoring import ScorerUnavailable
 
     try:
         environment = make(env)
         planner = FastDownward.optimal(timeout_s=60.0)
         with err.status("loading the CSC model …"):
-            csc = default_csc()
+            csc = default_csc(env)
+        path = output or str(epsilon_path(env))
     except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
         _fail(str(e))
         return
@@ -489,7 +514,6 @@ def calibrate_cmd(
         )
     else:
         out.print(f"ε = {result.epsilon} (lower quartile)")
-    path = output or str(package_epsilon_path())
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(result.to_json())
     err.print(f"written to {path}")

@@ -1,9 +1,10 @@
-"""The paper's baselines (appendix C), sharing NeSyRo's writer, prompts and sandbox so that
-differences in results come from the methods alone.
+"""The paper's baselines (appendix C). They share NeSyRo's episode context (writer, prompt,
+sandbox, metrics: :mod:`nesyro.agent.episode`), so differences in results come from the
+methods alone.
 
 * **CaP** — the Code Generator Prompt once (frozen length 0), executed as written.
-* **CaP w/ Lemur** — NeSyRo's verification loop only: built in :mod:`nesyro.agent.build` as
-  NeSyRo with validation off.
+* **CaP w/ Lemur** — NeSyRo's verification loop only: registered in
+  :mod:`nesyro.agent.methods` as NeSyRo with validation off.
 * **CaP w/ CodeSift** — static checks with ``pylint``, a summary of what the code does and a
   semantic match against the instruction; refinement while either fails. Offline, the summary is
   the code's symbolic effects on the writer's believed state, and the match asks whether those
@@ -22,71 +23,84 @@ import json
 import subprocess
 import sys
 from collections.abc import Sequence
+from typing import TYPE_CHECKING, Self
 
-from nesyro.agent.pipeline import (
-    Event,
-    NeSyRo,
-    NeSyRoConfig,
-    _Run,
-    call_writer,
-    finish_episode,
-    start_episode,
-)
-from nesyro.agent.trace import EpisodeTrace, PolicyNode, VerificationRound
+from nesyro.agent.episode import EpisodeContext, Event
+from nesyro.agent.trace import EpisodeTrace, PolicyNode, PolicyStatus, VerificationRound
 from nesyro.envs.base import Environment, Level
-from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, parse_policy
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, naive_completion
 from nesyro.symbolic.goals import Subgoal, satisfied_by
-from nesyro.symbolic.planner import FastDownward
+
+if TYPE_CHECKING:
+    from nesyro.agent.methods import AgentParts, Method
 
 
-class _Baseline:
-    method = "baseline"
+class Baseline:
+    """What the baselines share: one π_main written through the episode context's writer
+    and prompt, run in its sandbox. A subclass writes :meth:`episode`."""
+
+    method = "baseline"  # the id a trace carries; the registry's id when built from it
 
     def __init__(
         self,
         writer: CodeWriter,
-        planner: FastDownward,
         on_event: Event | None = None,
         max_rounds: int = 3,
+        method: str | None = None,
     ) -> None:
-        # A NeSyRo with validation off lends its prompt rendering and sandboxed execution.
-        self.tools = NeSyRo(
-            writer, planner, None, NeSyRoConfig(use_lc=False, use_csc=False), on_event
-        )
         self.writer = writer
+        self.on_event = on_event
         self.max_rounds = max_rounds
+        self.method = method or type(self).method
 
-    def _emit(self, kind: str, data: dict) -> None:
-        self.tools._emit(kind, data)
+    @classmethod
+    def build(cls, parts: AgentParts, method: Method) -> Self:
+        """The method registry's builder: a baseline needs only the writer."""
+        return cls(parts.writer, parts.on_event, method=method.id)
 
     def run(
-        self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
+        self,
+        env: Environment,
+        task: str | None,
+        level: Level | str,
+        seed: int,
+        noise: float = 0.0,
+        *,
+        instruction: str | None = None,
     ) -> EpisodeTrace:
-        run, t0 = start_episode(
-            env, task, level, seed, noise, self.method, self.writer, None, None, self._emit
+        ctx = EpisodeContext.start(
+            env,
+            self.writer,
+            method=self.method,
+            task=task,
+            level=level,
+            seed=seed,
+            noise=noise,
+            instruction=instruction,
+            on_event=self.on_event,
         )
-        node = PolicyNode("main", run.trace.instruction, 0)
-        run.trace.root = node
-        try:
-            self.episode(run, node)
-        except WriterError as e:
-            node.status, node.reason = "verification_failed", str(e)
-        except Exception as e:
-            run.trace.status, run.trace.error = "error", f"{type(e).__name__}: {e}"
-        return finish_episode(run, t0, self._emit)
+        return ctx.run(self._main)
 
-    def episode(self, run: _Run, node: PolicyNode) -> None:
+    def _main(self, ctx: EpisodeContext) -> None:
+        node = PolicyNode("main", ctx.trace.instruction, 0)
+        ctx.trace.root = node
+        try:
+            self.episode(ctx, node)
+        except WriterError as e:  # a failed write of the policy (an endpoint failure is not one)
+            node.status, node.reason = PolicyStatus.VERIFICATION_FAILED, str(e)
+
+    def episode(self, ctx: EpisodeContext, node: PolicyNode) -> None:
         raise NotImplementedError
 
     # -- shared steps ------------------------------------------------------------------------
     def write(
         self,
-        run: _Run,
+        ctx: EpisodeContext,
         node: PolicyNode,
         *,
         frozen: tuple[SkillCall, ...] = (),
@@ -94,24 +108,23 @@ class _Baseline:
         previous: str = "",
         attempt: int = 0,
     ) -> WriteResult:
-        domain, belief = run.env.domain, run.history.belief()
+        domain, belief = ctx.env.domain, ctx.belief()
         request = WriteRequest(
-            instruction=run.trace.instruction,
+            instruction=ctx.trace.instruction,
             domain=domain,
-            objects=run.objects,
+            objects=ctx.objects,
             belief=belief,
             frozen=frozen,
             feedback=feedback,
             previous_code=previous,
             attempt=attempt,
-            prompt=self.tools._prompt(
-                run, domain, run.trace.instruction, belief, frozen, feedback, previous
-            ),
+            prompt=ctx.prompt(domain, ctx.trace.instruction, belief, frozen, feedback, previous),
         )
-        return call_writer(run, self.writer, request)
+        return ctx.write(request)
 
     def record(
         self,
+        ctx: EpisodeContext,
         node: PolicyNode,
         result: WriteResult,
         attempt: int,
@@ -124,25 +137,25 @@ class _Baseline:
                 attempt, result.code, result.spec_json, ok, feedback, result.writer, frozen
             )
         )
-        self._emit("round", {"node": node})
+        ctx.emit("round", {"node": node})
 
-    def parse(self, run: _Run, code: str) -> list[SkillCall]:
-        domain = run.env.domain
-        names = [o.name for o in (*domain.constants, *run.objects)]
-        return list(parse_policy(code, domain.skill_arities(), names).calls)
+    def parse(self, ctx: EpisodeContext, code: str) -> list[SkillCall]:
+        return list(parse_policy(code, ctx.env.domain.skill_arities(), ctx.names).calls)
 
-    def execute(self, run: _Run, node: PolicyNode, code: str, *, stop_on_failure: bool) -> None:
-        node.code, node.status = code, "generated"
-        self.tools._execute(run, node, probe=False, stop_on_failure=stop_on_failure)
+    def execute(
+        self, ctx: EpisodeContext, node: PolicyNode, code: str, *, stop_on_failure: bool
+    ) -> None:
+        node.code, node.status = code, PolicyStatus.GENERATED
+        ctx.execute(node, probe=False, stop_on_failure=stop_on_failure)
 
 
-class CodeAsPolicies(_Baseline):
+class CodeAsPolicies(Baseline):
     method = "cap"
 
-    def episode(self, run: _Run, node: PolicyNode) -> None:
-        result = self.write(run, node)
-        self.record(node, result, 0, True, "(not verified)")
-        self.execute(run, node, result.code, stop_on_failure=False)
+    def episode(self, ctx: EpisodeContext, node: PolicyNode) -> None:
+        result = self.write(ctx, node)
+        self.record(ctx, node, result, 0, True, "(not verified)")
+        self.execute(ctx, node, result.code, stop_on_failure=False)
 
 
 # -- CodeSift --------------------------------------------------------------------------------
@@ -201,37 +214,37 @@ def effects_summary(
     return state, lines
 
 
-class CodeSift(_Baseline):
+class CodeSift(Baseline):
     method = "codesift"
 
-    def episode(self, run: _Run, node: PolicyNode) -> None:
+    def episode(self, ctx: EpisodeContext, node: PolicyNode) -> None:
         from nesyro.offline.grammar import InstructionError, parse_instruction
 
-        domain = run.env.domain
-        names = [o.name for o in (*domain.constants, *run.objects)]
-        belief = run.history.belief()
+        domain = ctx.env.domain
+        names = ctx.names
+        belief = ctx.belief()
         try:
-            goal = parse_instruction(run.trace.instruction, domain, run.objects, belief=belief).goal
+            goal = parse_instruction(ctx.trace.instruction, domain, ctx.objects, belief=belief).goal
         except InstructionError:
             goal = ()
         feedback, previous = "", ""
         result = None
         for attempt in range(self.max_rounds):
-            result = self.write(run, node, feedback=feedback, previous=previous, attempt=attempt)
+            result = self.write(ctx, node, feedback=feedback, previous=previous, attempt=attempt)
             problems = pylint_errors(result.code, domain, names)
             if not problems:
                 try:
-                    calls = self.parse(run, result.code)
+                    calls = self.parse(ctx, result.code)
                 except PolicyError as e:
                     problems = [str(e)]
             if not problems:
-                state, summary = effects_summary(domain, run.objects, belief, calls)
+                state, summary = effects_summary(domain, ctx.objects, belief, calls)
                 missing = [
                     str(g)
                     for g in goal
                     if isinstance(g, Subgoal)
                     and g.count is not None
-                    and len(satisfied_by(domain, g, state, run.objects)) < g.count
+                    and len(satisfied_by(domain, g, state, ctx.objects)) < g.count
                 ]
                 if missing:
                     problems = [
@@ -239,31 +252,31 @@ class CodeSift(_Baseline):
                         f"{'; '.join(missing)}"
                     ]
             ok = not problems
-            self.record(node, result, attempt, ok, "; ".join(problems))
+            self.record(ctx, node, result, attempt, ok, "; ".join(problems))
             if ok:
                 break
             feedback, previous = "; ".join(problems), result.code
         assert result is not None
-        self.execute(run, node, result.code, stop_on_failure=False)
+        self.execute(ctx, node, result.code, stop_on_failure=False)
 
 
 # -- re-planning baselines -----------------------------------------------------------------
-class LLMPlanner(_Baseline):
+class LLMPlanner(Baseline):
     method = "llm-planner"
     max_replans = 3
 
-    def review(self, run: _Run, calls: Sequence[SkillCall]) -> str:
+    def review(self, ctx: EpisodeContext, calls: Sequence[SkillCall]) -> str:
         """No critic: every plan runs as written."""
         return ""
 
-    def episode(self, run: _Run, node: PolicyNode) -> None:
+    def episode(self, ctx: EpisodeContext, node: PolicyNode) -> None:
         executed: list[SkillCall] = []
         feedback, previous, attempt = "", "", 0
         for _ in range(self.max_replans + 1):
             result, calls = None, []
             for _ in range(self.max_rounds):  # the critic (AutoGen) may send a plan back
                 result = self.write(
-                    run,
+                    ctx,
                     node,
                     frozen=tuple(executed),
                     feedback=feedback,
@@ -272,13 +285,14 @@ class LLMPlanner(_Baseline):
                 )
                 attempt += 1
                 try:
-                    calls = self.parse(run, result.code)
+                    calls = self.parse(ctx, result.code)
                 except PolicyError as e:
-                    self.record(node, result, attempt - 1, False, str(e), len(executed))
+                    self.record(ctx, node, result, attempt - 1, False, str(e), len(executed))
                     feedback, previous = str(e), result.code
                     continue
-                critique = self.review(run, calls[len(executed) :])
+                critique = self.review(ctx, calls[len(executed) :])
                 self.record(
+                    ctx,
                     node,
                     result,
                     attempt - 1,
@@ -293,26 +307,26 @@ class LLMPlanner(_Baseline):
                 return
             rest = calls[len(executed) :]
             before = len(node.executed)
-            self.execute(run, node, "\n".join(c.to_code() for c in rest), stop_on_failure=True)
+            self.execute(ctx, node, "\n".join(c.to_code() for c in rest), stop_on_failure=True)
             steps = node.executed[before:]
             failed = next((s for s in steps if not s.success), None)
             executed += [c for c, s in zip(rest, steps, strict=False) if s.success]
             if failed is None:
                 return
             node.refinements.append(len(executed))
-            self._emit("refine", {"node": node, "n": len(executed)})
+            ctx.emit("refine", {"node": node, "n": len(executed)})
             feedback, previous = f"executing {failed.call} failed: {failed.message}", result.code
 
 
 class AutoGen(LLMPlanner):
     method = "autogen"
 
-    def review(self, run: _Run, calls: Sequence[SkillCall]) -> str:
-        domain, belief = run.env.domain, run.history.belief()
+    def review(self, ctx: EpisodeContext, calls: Sequence[SkillCall]) -> str:
+        domain, belief = ctx.env.domain, ctx.belief()
         issues = []
         for i, call in enumerate(calls):
             try:
-                g = domain.ground(call.skill, call.args, run.objects)
+                g = domain.ground(call.skill, call.args, ctx.objects)
             except DomainError as e:
                 issues.append(f"{call}: {e}")
                 break

@@ -1,28 +1,16 @@
-"""Assemble agents by method name: the one place that wires writers, planner and CSC model."""
+"""Assemble agents: the one place that wires writers, planner and CSC model into a method of
+the registry (:mod:`nesyro.agent.methods`)."""
 
 from __future__ import annotations
 
-from dataclasses import replace
-
-from nesyro.agent.baselines import AutoGen, CodeAsPolicies, CodeSift, LLMPlanner, _Baseline
 from nesyro.agent.csc import CommonSenseConfidence
-from nesyro.agent.pipeline import Event, NeSyRo, NeSyRoConfig
+from nesyro.agent.episode import Agent, Event
+from nesyro.agent.methods import METHODS, AgentParts
+from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.llm.feedback import CSCFeedback
-from nesyro.policy.writer import CodeWriter
 from nesyro.offline.profiles import FaultProfile
+from nesyro.policy.writer import CodeWriter
 from nesyro.symbolic.planner import FastDownward
-
-METHODS = {
-    "nesyro": "NeSyRo: verification + LC/CSC validation + safe probes",
-    "cap": "Code as Policies: generate once, execute as written",
-    "lemur": "CaP w/ Lemur: NeSyRo's Z3 verification loop only, no validation",
-    "codesift": "CaP w/ CodeSift: pylint, effect summary, semantic match, refinement",
-    "llm-planner": "LLM-Planner: re-plan after a failed action, executed prefix frozen",
-    "autogen": "AutoGen: re-planning with a critic reviewing each plan against the observation",
-    "nesyro-no-lc": "NeSyRo without Logic Confidence (CSC only)",
-    "nesyro-no-csc": "NeSyRo without Common Sense Confidence (LC only)",
-    "nesyro-complete": "NeSyRo-Complete: plans on the hidden truth (upper bound)",
-}
 
 
 def default_writer(
@@ -52,28 +40,11 @@ def make_agent(
     config: NeSyRoConfig = NeSyRoConfig(),
     on_event: Event | None = None,
     feedback: CSCFeedback | None = None,
-) -> NeSyRo | _Baseline:
-    baselines = {
-        "cap": CodeAsPolicies,
-        "codesift": CodeSift,
-        "llm-planner": LLMPlanner,
-        "autogen": AutoGen,
-    }
-    if method in baselines:
-        return baselines[method](writer, planner, on_event)
-    variants = {
-        "nesyro": config,
-        "lemur": replace(config, use_lc=False, use_csc=False),
-        "nesyro-no-lc": replace(config, use_lc=False),
-        "nesyro-no-csc": replace(config, use_csc=False),
-        "nesyro-complete": replace(config, oracle=True),
-    }
-    if method not in variants:
-        raise ValueError(f"unknown method {method!r}; methods are: {', '.join(METHODS)}")
-    agent = NeSyRo(writer, planner, csc, variants[method], on_event, feedback)
-    agent.method = method
-    return agent
+) -> Agent:
+    """The registry's method ``method`` (ValueError naming the methods if unknown)."""
+    return METHODS.build(method, AgentParts(writer, planner, csc, config, on_event, feedback))
 
 
 def needs_csc(method: str) -> bool:
-    return method in ("nesyro", "nesyro-no-lc", "nesyro-complete")
+    """Whether ``method`` scores skills with a CSC model (so one is worth loading)."""
+    return METHODS.get(method).uses_csc

@@ -1,4 +1,5 @@
-"""Live rendering of a run's events as the policy tree grows (rich, to a console)."""
+"""Live rendering of a run's events as the policy tree grows (rich, to a console; a run
+error to the error console, so that stdout holds only the run)."""
 
 from __future__ import annotations
 
@@ -7,14 +8,17 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from nesyro.agent.trace import EpisodeTrace, PolicyNode
+from nesyro.agent.trace import EpisodeStatus, EpisodeTrace, PolicyNode, PolicyStatus
 
 
 class LivePrinter:
     """An ``on_event`` callback that prints the tree: rounds, validations, probes, steps."""
 
-    def __init__(self, console: Console, show_code: bool = True) -> None:
+    def __init__(
+        self, console: Console, show_code: bool = True, errors: Console | None = None
+    ) -> None:
         self.c = console
+        self.err = errors or console
         self.show_code = show_code
         self.depth = 0
 
@@ -29,7 +33,9 @@ class LivePrinter:
         self.c.rule(
             f"[bold]{t.method}[/] · {t.env} · {t.task} ({t.task_type}) · {t.level} · seed {t.seed}"
         )
-        self.c.print(f"[bold]Instruction:[/] {t.instruction}")
+        self.c.print(f"[bold]Instruction:[/] {t.instruction}", highlight=False)
+        if not t.task:
+            self.c.print("no task given: the episode runs on the writer's T_spec, not judged")
         eps = "-" if t.epsilon is None else f"{t.epsilon:.3f}"
         self.c.print(
             f"writer: {t.writer} · CSC model: {t.csc_model or '-'} · ε = {eps} · "
@@ -122,8 +128,8 @@ class LivePrinter:
         ):
             table.add_column(col, justify="right")
         table.add_row(
-            "1" if t.success else "0",
-            f"{t.gc:.2f}",
+            "not judged" if t.success is None else "1" if t.success else "0",
+            "-" if t.gc is None else f"{t.gc:.2f}",
             str(t.irreversible_actions),
             str(t.probes_executed),
             str(t.costs.llm_calls),
@@ -138,10 +144,10 @@ class LivePrinter:
         if t.lc_mode is not None:
             lc_min = f" (accepts LC ≥ {t.lc_min:g})" if t.lc_min is not None else ""
             self.c.print(f"LC mode: {t.lc_mode}{lc_min}", highlight=False)
-        if t.root is not None and t.root.status not in ("grounded", "generated"):
+        if t.root is not None and not PolicyStatus(t.root.status).executed:
             self.c.print(
                 f"[yellow]policy not grounded:[/] {t.root.status} — {t.root.reason}",
                 highlight=False,
             )
-        if t.status == "error":
-            self.c.print(f"[red]run error:[/] {t.error}", highlight=False)
+        if t.status == EpisodeStatus.ERROR:
+            self.err.print(f"[red]run error:[/] {t.error}", highlight=False)

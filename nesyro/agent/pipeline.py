@@ -8,25 +8,27 @@ against ε; below ε, the feedback names what is missing, MakeProbeGoal turns it
 goal, a probe policy is grounded recursively (only probe-safe skills, depth and budget bounded)
 and executed, its observations join o≤t, and π_main is regenerated from ``n`` with the prefix
 frozen.
+
+The episode itself — reset, writes, prompt, execution, metrics — is the public
+:class:`~nesyro.agent.episode.EpisodeContext` the baselines share; NeSyRo's own state (probe
+budget, probe goals tried, refinements, the LC cache) extends it as :class:`NeSyRoEpisode`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
-from nesyro.agent.calibrate import shipped_epsilon
+from nesyro.agent.calibrate import FALLBACK_EPSILON
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import demo_query, relevant_observation
-from nesyro.agent.execute import execute
+from nesyro.agent.episode import EpisodeContext, Event, skill_domain
 from nesyro.agent.lc_probabilistic import LCCache
 from nesyro.agent.trace import (
     EpisodeTrace,
-    ExecutedStep,
     PolicyNode,
+    PolicyStatus,
     SkillValidation,
     VerificationRound,
 )
@@ -44,25 +46,26 @@ from nesyro.agent.validation import (
 )
 from nesyro.envs.base import Environment, Level
 from nesyro.llm.feedback import CSCFeedback, targets_in
-from nesyro.llm.prompts import render
-from nesyro.llm.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.policy.parse import PolicyError, calls_to_code, parse_policy
-from nesyro.symbolic.atoms import Atom, GLit, Obj
-from nesyro.symbolic.belief import Belief, History, progress
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError
+from nesyro.symbolic.atoms import Atom, GLit
+from nesyro.symbolic.belief import Belief, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.goals import GoalItem
-from nesyro.symbolic.pddl import domain_pddl
 from nesyro.symbolic.planner import FastDownward
 from nesyro.symbolic.render import object_list, view
 from nesyro.symbolic.spec import SpecError, TaskSpec
 from nesyro.symbolic.verify import verify
 
-#: Written by ``nesyro calibrate`` on the embedded CSC model (``nesyro/data/epsilon.json``);
-#: 0.2 only if that file is missing.
-DEFAULT_EPSILON = shipped_epsilon(0.2)
+if TYPE_CHECKING:
+    from nesyro.agent.methods import AgentParts, Method
 
-Event = Callable[[str, dict[str, Any]], None]
+__all__ = ["DEFAULT_EPSILON", "NeSyRo", "NeSyRoConfig", "NeSyRoEpisode"]
+
+#: The ε of a config that names none; callers that know the environment pass its calibrated
+#: ε (:func:`nesyro.agent.calibrate.epsilon_for`, written by ``nesyro calibrate --env``).
+DEFAULT_EPSILON = FALLBACK_EPSILON
 
 
 @dataclass(frozen=True)
@@ -90,103 +93,21 @@ class NeSyRoConfig:
 
 
 @dataclass
-class _Run:
-    """Per-episode mutable context."""
+class NeSyRoEpisode(EpisodeContext):
+    """The shared episode plus NeSyRo's own per-episode state."""
 
-    env: Environment
-    trace: EpisodeTrace
-    history: History
-    objects: tuple[Obj, ...]
-    positions: dict[str, Sequence[float]]
     probes_used: int = 0
     tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
     refined: set[tuple[int, str]] = field(default_factory=set)  # (n, call) rewritten once
+    lc_cache: LCCache = field(default_factory=LCCache)  # one hypothesis cache per episode
+    oracle: bool = False  # NeSyRo-Complete: every belief is the hidden truth
 
-
-def start_episode(
-    env: Environment,
-    task: str,
-    level: Level | str,
-    seed: int,
-    noise: float,
-    method: str,
-    writer: CodeWriter,
-    csc_model: str | None,
-    epsilon: float | None,
-    emit: Event,
-) -> tuple[_Run, float]:
-    """RunTask's start, shared by every method: reset, open the trace, fold o_0."""
-    t0 = time.perf_counter()
-    getattr(writer, "start_episode", lambda: None)()
-    obs, instruction, info = env.reset(seed, {"task": task, "level": level, "noise": noise})
-    trace = EpisodeTrace(
-        method,
-        env.name,
-        info["task"],
-        info["task_type"],
-        info["level"],
-        seed,
-        instruction,
-        writer.name,
-        csc_model,
-        epsilon,
-        noise,
-    )
-    run = _Run(env, trace, History().add(obs), env.objects, info.get("positions", {}))
-    emit("episode", {"trace": trace, "hidden": info["hidden"]})
-    return run, t0
-
-
-#: Endpoint failures end the episode as an error (status ``error``), not as a failed policy.
-FATAL_WRITER_ERRORS = ("auth", "not_found", "connection", "timeout", "missing_package")
-
-
-class EndpointFailure(RuntimeError):
-    """The writer's endpoint failed in a way no repair round can mend (timeout, auth, …).
-
-    Deliberately not a :class:`WriterError`: verification and the baselines treat a
-    WriterError as a failed write of the policy; this one must end the episode as an error."""
-
-
-def charge_failed_write(run: _Run, error: WriterError) -> None:
-    """Count the tokens of a write that failed, and raise what no retry can mend."""
-    for attempt in getattr(error, "attempts", ()):
-        run.trace.costs.llm_calls += 1
-        run.trace.costs.prompt_tokens += getattr(attempt, "prompt_tokens", 0)
-        run.trace.costs.completion_tokens += getattr(attempt, "completion_tokens", 0)
-    kind = getattr(error, "kind", "")
-    if kind in FATAL_WRITER_ERRORS:
-        raise EndpointFailure(f"writer endpoint failed ({kind}): {error}") from error
-
-
-def call_writer(run: _Run, writer: CodeWriter, request: WriteRequest) -> WriteResult:
-    """One write, timed and charged to the episode (a failed write's tokens too)."""
-    with run.trace.costs.timed("writer"):
-        try:
-            result = writer.write(request)
-        except WriterError as e:
-            charge_failed_write(run, e)
-            raise
-    run.trace.costs.llm_calls += getattr(result, "llm_calls", 1)
-    run.trace.costs.prompt_tokens += result.prompt_tokens
-    run.trace.costs.completion_tokens += result.completion_tokens
-    return result
-
-
-def finish_episode(run: _Run, t0: float, emit: Event) -> EpisodeTrace:
-    """The metrics come from the environment's ground truth, never from the agent."""
-    trace, env = run.trace, run.env
-    trace.goal_conditions = list(env.goal_conditions())
-    trace.success = env.success()
-    trace.irreversible_actions = env.irreversible_actions
-    trace.irreversible_undocumented = getattr(env, "undocumented_irreversible_actions", 0)
-    trace.wall_seconds = time.perf_counter() - t0
-    emit("done", {"trace": trace})
-    return trace
+    def belief(self) -> Belief:
+        return self.env.full_knowledge() if self.oracle else self.history.belief()
 
 
 class NeSyRo:
-    method = "nesyro"
+    """NeSyRo and its variants (Lemur, w/o LC, w/o CSC, Complete): one class, configured."""
 
     def __init__(
         self,
@@ -196,58 +117,84 @@ class NeSyRo:
         config: NeSyRoConfig = NeSyRoConfig(),
         on_event: Event | None = None,
         feedback: CSCFeedback | None = None,
+        method: str = "nesyro",
     ) -> None:
         """``feedback`` writes F_csc (the paper's CSC Feedback Prompt, or its symbolic twin)
-        for a skill below ε; without it the LC/CSC facts are the feedback."""
+        for a skill below ε; without it the LC/CSC facts are the feedback. ``method``: the id
+        the trace carries (a variant's)."""
         self.feedback = feedback
         self.writer = writer
         self.planner = planner
         self.csc = csc if config.use_csc else None
         self.config = config
-        self.on_event = on_event or (lambda kind, data: None)
+        self.on_event = on_event
+        self.method = method
+
+    @classmethod
+    def build(cls, parts: AgentParts, method: Method) -> NeSyRo:
+        """The method registry's builder: the variant is the method's config overrides."""
+        config = replace(parts.config or NeSyRoConfig(), **dict(method.options))
+        return cls(
+            parts.writer, parts.planner, parts.csc, config, parts.on_event, parts.feedback,
+            method.id,
+        )
 
     # -- RunTask ---------------------------------------------------------------------------
     def run(
-        self, env: Environment, task: str, level: Level | str, seed: int, noise: float = 0.0
+        self,
+        env: Environment,
+        task: str | None,
+        level: Level | str,
+        seed: int,
+        noise: float = 0.0,
+        *,
+        instruction: str | None = None,
     ) -> EpisodeTrace:
-        run, t0 = start_episode(
+        run = NeSyRoEpisode.start(
             env,
-            task,
-            level,
-            seed,
-            noise,
-            self.method,
             self.writer,
-            self.csc.name if self.csc else None,
-            self.config.epsilon,
-            self._emit,
+            method=self.method,
+            task=task,
+            level=level,
+            seed=seed,
+            noise=noise,
+            instruction=instruction,
+            csc_model=self.csc.name if self.csc else None,
+            epsilon=self.config.epsilon,
+            on_event=self.on_event,
         )
+        run.oracle = self.config.oracle
         run.trace.lc_mode = self.config.lc if self.config.use_lc else "off"
         run.trace.lc_min = self.config.lc_min if self.config.lc == "probabilistic" else None
-        try:
-            root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)
-            run.trace.root = root
-            if root.status == "grounded":
-                self._execute(run, root, probe=False)
-        except Exception as e:
-            run.trace.status, run.trace.error = "error", f"{type(e).__name__}: {e}"
-        return finish_episode(run, t0, self._emit)
+        return run.run(self._episode)
+
+    def _episode(self, run: NeSyRoEpisode) -> None:
+        root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)
+        run.trace.root = root
+        if root.status == PolicyStatus.GROUNDED:
+            run.execute(root, probe=False)
 
     # -- NeSyRo(g, o≤t, D, E, ε, k) ------------------------------------------------------
     def ground(
-        self, run: _Run, goal: str, hint: tuple[GoalItem, ...] | None, *, probe: bool, depth: int
+        self,
+        run: NeSyRoEpisode,
+        goal: str,
+        hint: tuple[GoalItem, ...] | None,
+        *,
+        probe: bool,
+        depth: int,
     ) -> PolicyNode:
         node = PolicyNode("probe" if probe else "main", goal, depth)
-        self._emit("policy", {"node": node})
+        run.emit("policy", {"node": node})
         verified = self.verification(run, node, goal, hint, probe=probe, frozen=())
         if verified is None:
-            node.status = "verification_failed"
+            node.status = PolicyStatus.VERIFICATION_FAILED
             return node
         spec, calls, code = verified
-        lc_goal = hint if probe and hint else spec_goal(spec)
+        lc_goal = hint if probe and hint else spec_goal(run.env.domain, spec)
         n = 0
         while n < len(calls):
-            belief = self._belief(run)
+            belief = run.belief()
             belief_n = progress(run.env.domain, run.objects, belief, calls[:n])
             call = calls[n]
             val, missing = self._validate(run, node, goal, calls, n, belief_n, lc_goal)
@@ -261,7 +208,7 @@ class NeSyRo:
                 key = (n, str(call))
                 if key in run.refined:
                     node.status, node.reason = (
-                        "ungrounded",
+                        PolicyStatus.UNGROUNDED,
                         (
                             f"not grounded: {call} stays below ε after a refinement and no safe "
                             f"probe can observe what is missing: {val.feedback}"
@@ -275,14 +222,14 @@ class NeSyRo:
                     "differently (another object, another order, or a step before it)",
                 )
                 if verified is None:
-                    node.status = "verification_failed"
+                    node.status = PolicyStatus.VERIFICATION_FAILED
                     return node
                 spec, calls, code = verified
-                lc_goal = hint if probe and hint else spec_goal(spec)
+                lc_goal = hint if probe and hint else spec_goal(run.env.domain, spec)
                 continue
             if depth + 1 > self.config.max_depth or run.probes_used >= self.config.max_probes:
                 node.status, node.reason = (
-                    "ungrounded",
+                    PolicyStatus.UNGROUNDED,
                     (
                         f"probe limit reached (depth {self.config.max_depth}, "
                         f"{self.config.max_probes} probes) while grounding {call}"
@@ -291,7 +238,7 @@ class NeSyRo:
                 return node
             if run.tried.get(probe_goal.targets, 0) >= 2:
                 node.status, node.reason = (
-                    "ungrounded",
+                    PolicyStatus.UNGROUNDED,
                     (
                         f"probes for {', '.join(map(str, probe_goal.targets))} ran twice and "
                         "did not resolve it"
@@ -302,27 +249,27 @@ class NeSyRo:
             run.probes_used += 1
             child = self.ground(run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1)
             node.probes.append((n, child))
-            if child.status != "grounded":
+            if child.status != PolicyStatus.GROUNDED:
                 node.status, node.reason = (
-                    "probe_failed",
+                    PolicyStatus.PROBE_FAILED,
                     (f"the probe '{probe_goal.text}' could not be grounded: {child.reason}"),
                 )
                 return node
-            self._execute(run, child, probe=True)
+            run.execute(child, probe=True)
             self._emit_observed(run, child, probe_goal)
             verified = self._refine(run, node, goal, hint, probe, calls, n, code, val.feedback)
             if verified is None:
-                node.status = "verification_failed"
+                node.status = PolicyStatus.VERIFICATION_FAILED
                 return node
             spec, calls, code = verified
-            lc_goal = hint if probe and hint else spec_goal(spec)
-        node.status, node.code, node.calls = "grounded", code, [str(c) for c in calls]
-        self._emit("grounded", {"node": node})
+            lc_goal = hint if probe and hint else spec_goal(run.env.domain, spec)
+        node.status, node.code, node.calls = PolicyStatus.GROUNDED, code, [str(c) for c in calls]
+        run.emit("grounded", {"node": node})
         return node
 
     def _refine(
         self,
-        run: _Run,
+        run: NeSyRoEpisode,
         node: PolicyNode,
         goal: str,
         hint: tuple[GoalItem, ...] | None,
@@ -334,7 +281,7 @@ class NeSyRo:
     ) -> tuple[TaskSpec, list[SkillCall], str] | None:
         """Policy code refinement: regenerate from n with calls[:n] frozen, guided by feedback."""
         node.refinements.append(n)
-        self._emit("refine", {"node": node, "n": n})
+        run.emit("refine", {"node": node, "n": n})
         return self.verification(
             run, node, goal, hint, probe=probe, frozen=tuple(calls[:n]), feedback=feedback,
             previous=code,
@@ -343,7 +290,7 @@ class NeSyRo:
     # -- Neuro_symbolic_Verification -------------------------------------------------------
     def verification(
         self,
-        run: _Run,
+        run: NeSyRoEpisode,
         node: PolicyNode,
         goal: str,
         hint: tuple[GoalItem, ...] | None,
@@ -353,10 +300,10 @@ class NeSyRo:
         feedback: str = "",
         previous: str = "",
     ) -> tuple[TaskSpec, list[SkillCall], str] | None:
-        domain = self._domain(run, probe)
+        domain = skill_domain(run.env.domain, probe)
         arities = domain.skill_arities()
         names = [o.name for o in (*domain.constants, *run.objects)]
-        belief = self._belief(run)
+        belief = run.belief()
         for attempt in range(self.config.max_verify_rounds):
             request = WriteRequest(
                 instruction=goal,
@@ -369,16 +316,16 @@ class NeSyRo:
                 probe=probe,
                 goal_hint=hint,
                 attempt=attempt,
-                prompt=self._prompt(run, domain, goal, belief, frozen, feedback, previous),
+                prompt=run.prompt(domain, goal, belief, frozen, feedback, previous),
             )
             try:
-                result = call_writer(run, self.writer, request)
+                result = run.write(request)
             except WriterError as e:
                 node.rounds.append(
                     VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(frozen))
                 )
                 node.reason = str(e)
-                self._emit("round", {"node": node})
+                run.emit("round", {"node": node})
                 return None
             problem, spec, calls = self._check(
                 run, domain, arities, names, belief, result.code, result.spec_json, frozen
@@ -396,7 +343,7 @@ class NeSyRo:
                     len(frozen),
                 )
             )
-            self._emit("round", {"node": node})
+            run.emit("round", {"node": node})
             if problem is None and spec is not None:
                 return spec, calls, result.code
             feedback, previous = problem or "", result.code
@@ -407,7 +354,7 @@ class NeSyRo:
 
     def _check(
         self,
-        run: _Run,
+        run: NeSyRoEpisode,
         domain: Domain,
         arities: dict[str, int],
         names: list[str],
@@ -443,7 +390,7 @@ class NeSyRo:
     # -- Neuro_symbolic_Validation, one skill --------------------------------------------
     def _validate(
         self,
-        run: _Run,
+        run: NeSyRoEpisode,
         node: PolicyNode,
         goal: str,
         calls: Sequence[SkillCall],
@@ -458,12 +405,10 @@ class NeSyRo:
         lc_status, feedback = "off", ""
         lc_gate = 1  # LC's half of the acceptance rule: 1 iff LC ≥ lc_min (or undecided)
         if self.config.use_lc:
-            if getattr(self, "_lc_run", None) is not run:  # one hypothesis cache per episode
-                self._lc_run, self._lc_cache = run, LCCache()
             with run.trace.costs.timed("planner"):
                 lc = logic_confidence(
                     domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :],
-                    mode=self.config.lc, cache=self._lc_cache, seed=run.trace.seed,
+                    mode=self.config.lc, cache=run.lc_cache, seed=run.trace.seed,
                 )
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
             lc_gate = 1 if lc_accepts(lc, self.config.lc_min) else 0
@@ -473,7 +418,7 @@ class NeSyRo:
         if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
                 csc_value = self.csc.judge(
-                    domain, run.objects, self._belief(run), goal, calls, n
+                    domain, run.objects, run.belief(), goal, calls, n
                 ).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
@@ -507,16 +452,16 @@ class NeSyRo:
             n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback, decided_by
         )
         node.validations.append(val)
-        self._emit("validation", {"node": node, "validation": val})
+        run.emit("validation", {"node": node, "validation": val})
         return val, missing
 
     # -- helpers ---------------------------------------------------------------------------
-    def _csc_focus(self, run: _Run, call: SkillCall, belief: Belief) -> tuple[Atom, ...]:
+    def _csc_focus(self, run: NeSyRoEpisode, call: SkillCall, belief: Belief) -> tuple[Atom, ...]:
         """The symbolic F_csc: the unknowns about the call's objects a probe can reach, and
         what the retrieved demonstrations of this kind of call check first."""
         domain = run.env.domain
         checks: tuple[GLit, ...] = ()
-        retriever = getattr(self.csc, "retriever", None)
+        retriever = self.csc.retriever if self.csc is not None else None
         if retriever is not None:
             try:
                 ground = domain.ground(call.skill, call.args, run.objects)
@@ -530,7 +475,7 @@ class NeSyRo:
 
     def _csc_feedback(
         self,
-        run: _Run,
+        run: NeSyRoEpisode,
         goal: str,
         calls: Sequence[SkillCall],
         call: SkillCall,
@@ -567,85 +512,5 @@ class NeSyRo:
         with run.trace.costs.timed("feedback"):
             return self.feedback.feedback(ctx)
 
-    def _emit_observed(self, run: _Run, child: PolicyNode, goal: ProbeGoal) -> None:
-        self._emit(
-            "observed", {"node": child, "targets": goal.targets, "belief": self._belief(run)}
-        )
-
-    def _execute(
-        self, run: _Run, node: PolicyNode, *, probe: bool, stop_on_failure: bool = False
-    ) -> None:
-        def on_step(step: ExecutedStep) -> None:
-            self._emit("step", {"step": step})
-
-        with run.trace.costs.timed("env"):
-            ex = execute(
-                run.env,
-                node.code,
-                run.history,
-                probe=probe,
-                allowed=self._domain(run, probe).skill_names,
-                on_step=on_step,
-                stop_on_failure=stop_on_failure,
-            )
-        run.history = ex.history
-        node.executed = [*node.executed, *ex.steps]
-        run.trace.trajectory.extend(ex.steps)
-        if probe:
-            run.trace.probes_executed += len(ex.steps)
-        if ex.sandbox.status != "ok":
-            node.reason = f"execution stopped: {ex.sandbox.status} {ex.sandbox.error or ''}"
-
-    def _belief(self, run: _Run) -> Belief:
-        if self.config.oracle:
-            return run.env.full_knowledge()
-        return run.history.belief()
-
-    @staticmethod
-    def _domain(run: _Run, probe: bool) -> Domain:
-        domain = run.env.domain
-        if not probe:
-            return domain
-        return dataclasses.replace(domain, skills=tuple(s for s in domain.skills if s.probe_safe))
-
-    def _prompt(
-        self,
-        run: _Run,
-        domain: Domain,
-        goal: str,
-        belief: Belief,
-        frozen: tuple[SkillCall, ...],
-        feedback: str,
-        previous: str,
-    ) -> str:
-        return render(
-            "code_generator",
-            domain_pddl=domain_pddl(domain),
-            observation=view(domain, run.objects, belief).text(),
-            goal=goal,
-            spec="(write the specification first, as JSON)",
-            skill_code=domain.skill_docs(),
-            skeleton_code="from skill_code import *\n\n# plan: one skill call per line\n",
-            available_skills=", ".join(domain.skill_names),
-            object_list_position=object_list(run.objects, run.positions),
-            feedback=feedback or "(none)",
-            prev_code=previous or "(none)",
-            exploration_knowledge=_exploration_knowledge(domain),
-            frozen_code_part=calls_to_code(frozen) or "(none)",
-        )
-
-    def _emit(self, kind: str, data: dict[str, Any]) -> None:
-        self.on_event(kind, data)
-
-
-def _exploration_knowledge(domain: Domain) -> str:
-    """What the probe-safe skills can reveal or change: the domain's sensing knowledge."""
-    lines = []
-    for s in domain.skills:
-        if not s.probe_safe:
-            continue
-        if s.senses:
-            lines.append(f"{s.signature()} reveals {', '.join(map(str, s.senses))}")
-        else:
-            lines.append(f"{s.signature()} makes {', '.join(map(str, s.effects))}")
-    return "; ".join(lines)
+    def _emit_observed(self, run: NeSyRoEpisode, child: PolicyNode, goal: ProbeGoal) -> None:
+        run.emit("observed", {"node": child, "targets": goal.targets, "belief": run.belief()})

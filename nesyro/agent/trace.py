@@ -4,6 +4,9 @@ The trace is what a user reads to see *why* a policy did what it did: each verif
 with its feedback, each skill's CSC, LC and NeSyConf against ε, each probe (a child policy with
 its own rounds and validations), each refinement with its frozen prefix, the executed trajectory
 and the costs. It serialises to JSON with a versioned schema (:data:`SCHEMA`).
+
+Statuses are string enums (in the manner of unified-planning's ``PlanGenerationResultStatus``):
+they compare equal to, and serialise as, the strings older traces and results databases hold.
 """
 
 from __future__ import annotations
@@ -13,9 +16,42 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
+from enum import StrEnum
 from typing import Any
 
 SCHEMA = "nesyro.trace/1"
+
+
+class EpisodeStatus(StrEnum):
+    """Whether an episode ran to its end (stored as the results database's ``status``)."""
+
+    OK = "ok"
+    ERROR = "error"  # it stopped on an exception: an endpoint failure, a bug, a missing cassette
+
+
+class PolicyStatus(StrEnum):
+    """Where a policy (π_main or a probe) got to."""
+
+    PENDING = "pending"
+    GROUNDED = "grounded"  # verified and validated: it runs
+    GENERATED = "generated"  # a baseline's code, run as its method decides (no validation)
+    VERIFICATION_FAILED = "verification_failed"
+    UNGROUNDED = "ungrounded"  # a skill stayed below ε with nothing left to probe or refine
+    PROBE_FAILED = "probe_failed"
+
+    @property
+    def executed(self) -> bool:
+        return self in (PolicyStatus.GROUNDED, PolicyStatus.GENERATED)
+
+
+class Outcome(StrEnum):
+    """An episode's result in one word, read off its trace."""
+
+    SUCCESS = "success"
+    FAILED = "failed"  # ran, and the task's goal does not hold at the end
+    NOT_GROUNDED = "not_grounded"  # π_main never ran: verification or validation stopped it
+    NOT_JUDGED = "not_judged"  # a free-text instruction without a task: no goal to judge by
+    ERROR = "error"
 
 
 @dataclass
@@ -73,7 +109,7 @@ class PolicyNode:
     kind: str  # "main" | "probe"
     goal: str
     depth: int
-    status: str = "pending"  # grounded | verification_failed | ungrounded | probe_failed
+    status: PolicyStatus = PolicyStatus.PENDING
     reason: str = ""
     rounds: list[VerificationRound] = field(default_factory=list)
     validations: list[SkillValidation] = field(default_factory=list)
@@ -121,26 +157,44 @@ class EpisodeTrace:
     lc_min: float | None = None  # the probabilistic LC's acceptance threshold
     root: PolicyNode | None = None
     trajectory: list[ExecutedStep] = field(default_factory=list)
-    success: bool = False
+    #: SR of the episode; None when it is not judged (a free-text instruction with no task)
+    success: bool | None = False
     goal_conditions: list[bool] = field(default_factory=list)
     irreversible_actions: int = 0
     irreversible_undocumented: int = 0  # of those, from hazards the robot's model lacks
     probes_executed: int = 0
-    status: str = "ok"  # ok | error
+    status: EpisodeStatus = EpisodeStatus.OK
     error: str = ""
     costs: Costs = field(default_factory=Costs)
     wall_seconds: float = 0.0
 
     @property
-    def gc(self) -> float:
+    def judged(self) -> bool:
+        return self.success is not None
+
+    @property
+    def gc(self) -> float | None:
+        if not self.judged:
+            return None
         return (
             sum(self.goal_conditions) / len(self.goal_conditions) if self.goal_conditions else 0.0
         )
+
+    @property
+    def outcome(self) -> Outcome:
+        if self.status is EpisodeStatus.ERROR:
+            return Outcome.ERROR
+        if self.root is not None and not PolicyStatus(self.root.status).executed:
+            return Outcome.NOT_GROUNDED
+        if self.success is None:
+            return Outcome.NOT_JUDGED
+        return Outcome.SUCCESS if self.success else Outcome.FAILED
 
     def to_json(self) -> dict[str, Any]:
         d = {k: v for k, v in asdict(self).items() if k != "root"}
         d["schema"] = SCHEMA
         d["gc"] = self.gc
+        d["outcome"] = self.outcome.value
         d["root"] = self.root.to_json() if self.root else None
         return d
 

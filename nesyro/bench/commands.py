@@ -23,10 +23,17 @@ def _fail(message: str) -> None:
     raise typer.Exit(2)
 
 
+def _method_ids() -> str:
+    from nesyro.agent.methods import METHODS
+
+    return ", ".join(METHODS.ids())
+
+
 def bench_cmd(
     env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
     methods: Annotated[
-        str, typer.Option(help="comma-separated method ids, or 'all' (every implemented one)")
+        str,
+        typer.Option(help=f"comma-separated method ids ({_method_ids()}), or 'all'"),
     ] = "all",
     levels: Annotated[
         str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")

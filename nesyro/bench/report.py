@@ -22,30 +22,35 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from nesyro.agent.methods import METHODS
 from nesyro.bench.store import COLUMNS, rows_from
 from nesyro.envs.base import LEVELS, TASK_TYPES
 
 LEVEL_NAMES = {"high": "High", "low": "Low", "stochastic": "Stochastic", "complete": "Complete"}
-#: Our method ids → the paper's row names (methods added later without a paper row show as is).
-PAPER_NAMES = {
-    "cap": "CaP",
-    "lemur": "CaP w/ Lemur",
-    "codesift": "CaP w/ CodeSift",
-    "cap-codesift": "CaP w/ CodeSift",
-    "llm-planner": "LLM-Planner",
-    "autogen": "AutoGen",
-    "nesyro": "NeSyRo",
-    "nesyro-no-lc": "NeSyRo w/o LC",
-    "nesyro-no-csc": "NeSyRo w/o CSC",
-    "nesyro-complete": "NeSyRo-Complete",
-}
-METHOD_ORDER = tuple(dict.fromkeys(PAPER_NAMES))
 #: Which of the paper's tables our environments correspond to.
 LEVEL_TABLE = {"tabletop": "table2_rlbench"}  # RLBench tabletop ↔ our tabletop replica
 SUMMARY_TABLE = {"realworld": "table3_realworld", "tabletop": "table5_ablation"}
 SUMMARY_LEVELS = ("high", "low")
-COMPLETE_METHODS = ("nesyro-complete",)  # reported under Complete in the summary table
 GROUP_COLUMNS = (*COLUMNS, "db")
+
+
+def paper_name(method: str) -> str | None:
+    """The paper's row name for a method id (or an id older databases used); None for a
+    method the paper does not have."""
+    m = METHODS.find(method)
+    return m.paper_name if m is not None else None
+
+
+def _method_rank(method: str) -> int:
+    """Rows in the registry's order (the paper's), methods it does not know last."""
+    m = METHODS.find(method)
+    return METHODS.ids().index(m.id) if m is not None else len(METHODS.ids())
+
+
+def _upper_bound(method: str) -> bool:
+    """A method that plans on the hidden truth: the summary shows it under Complete only."""
+    m = METHODS.find(method)
+    return m is not None and m.upper_bound
 
 
 @cache
@@ -101,7 +106,7 @@ class Group:
 
     @property
     def label(self) -> str:
-        name = PAPER_NAMES.get(self.method, self.method)
+        name = paper_name(self.method) or self.method
         base = f"{name} ({self.method})" if name != self.method else self.method
         if not self.extra:
             return base
@@ -127,11 +132,10 @@ def _groups(rows: Iterable[Mapping[str, Any]], by: Sequence[str]) -> dict[Group,
     out: dict[Group, list[Any]] = defaultdict(list)
     for r in rows:
         out[Group(r["method"], tuple((c, r[c]) for c in by if c != "method"))].append(r)
-    order = {m: i for i, m in enumerate(METHOD_ORDER)}
     return dict(
         sorted(
             out.items(),
-            key=lambda kv: (order.get(kv[0].method, 99), kv[0].method, str(kv[0].extra)),
+            key=lambda kv: (_method_rank(kv[0].method), kv[0].method, str(kv[0].extra)),
         )
     )
 
@@ -160,7 +164,7 @@ def _with_paper(
         if last:
             cells = paper(g.method)
             if cells is not None:
-                out.append((PAPER_NAMES.get(g.method, g.method), "paper", *cells))
+                out.append((paper_name(g.method) or g.method, "paper", *cells))
     return out
 
 
@@ -189,7 +193,7 @@ def level_tables(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str])
             return (*cells, str(len(grows)))
 
         def paper(method: str, tt: str = tt) -> tuple[str, ...] | None:
-            d = data.get(tt, {}).get(PAPER_NAMES.get(method, ""))
+            d = data.get(tt, {}).get(paper_name(method) or "")
             if d is None:
                 return None
             cells = [
@@ -223,7 +227,7 @@ def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]
     env_rows = [r for r in rows if r["env"] == env]
 
     def levels_of(method: str) -> tuple[str, ...]:
-        return ("complete",) if method in COMPLETE_METHODS else SUMMARY_LEVELS
+        return ("complete",) if _upper_bound(method) else SUMMARY_LEVELS
 
     body: list[tuple[str, ...]] = []
     for tt in (*_task_types(env_rows), "Total"):
@@ -240,7 +244,7 @@ def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]
             )
 
         def paper(method: str, tt: str = tt) -> tuple[str, ...] | None:
-            d = data.get(tt, {}).get(PAPER_NAMES.get(method, ""))
+            d = data.get(tt, {}).get(paper_name(method) or "")
             if d is None:
                 return None
             ia = d.get("IA")
@@ -252,13 +256,13 @@ def summary_table(rows: Sequence[Mapping[str, Any]], env: str, by: Sequence[str]
             )
 
         body.extend((tt, *row) for row in _with_paper(_groups(picked, by), ours, paper))
-    paper_name = {
+    table_name = {
         "table3_realworld": "Table 3 (real world)",
         "table5_ablation": "Table 5 (ablation, RLBench; no IA)",
     }.get(source or "", "no published numbers for this scene")
     return Table(
         f"{env} · summary (High and Low averaged; NeSyRo-Complete under Complete)",
-        f"paper: {paper_name}; IA = irreversible actions, total over the episodes counted, "
+        f"paper: {table_name}; IA = irreversible actions, total over the episodes counted, "
         "with those from hazards the robot's skill docs lack (undocumented) in brackets",
         ("task type", "method", "source", "SR", "GC", "IA", "episodes"),
         tuple(body),
@@ -465,7 +469,7 @@ def plot_sr_by_level(
             shift = 0.06 * (list(groups).index(g) - (len(groups) - 1) / 2)  # keep ties visible
             xs = [v + shift for v in x]
             ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, color=colors[g], label=g.label)
-            p = data.get(tt, {}).get(PAPER_NAMES.get(g.method, ""))
+            p = data.get(tt, {}).get(paper_name(g.method) or "")
             if p and g.method not in drawn:  # one paper line per method
                 drawn.add(g.method)
                 ax.plot(
@@ -475,7 +479,7 @@ def plot_sr_by_level(
                     marker="x",
                     color=colors[g],
                     alpha=0.6,
-                    label=f"{PAPER_NAMES[g.method]} (paper)",
+                    label=f"{paper_name(g.method)} (paper)",
                 )
         ax.set_title(tt)
         ax.set_xticks(x, [LEVEL_NAMES[lv] for lv in LEVELS])

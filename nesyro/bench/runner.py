@@ -22,10 +22,14 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
+from nesyro.agent.trace import EpisodeStatus
 from nesyro.bench.store import EpisodeResult, Store
 from nesyro.bench.suite import EpisodeKey
+
+if TYPE_CHECKING:
+    from nesyro.agent.episode import Agent
 
 EXECUTORS = ("pool", "ray", "serial")
 Identity = dict[str, tuple[str, str | None]]  # method -> (writer, csc_model)
@@ -33,10 +37,6 @@ Identity = dict[str, tuple[str, str | None]]  # method -> (writer, csc_model)
 
 class SweepError(RuntimeError):
     """The sweep could not go on (setup failed, a worker died); what is stored is kept."""
-
-
-class Agent(Protocol):
-    def run(self, env: Any, task: str, level: Any, seed: int, noise: float = 0.0) -> Any: ...
 
 
 class Workbench(Protocol):
@@ -168,7 +168,7 @@ def run_episode(
             data.get("writer") or identity[0],
             data.get("csc_model"),
             data.get("epsilon"),
-            "error" if data.get("status") == "error" else "ok",
+            EpisodeStatus(data.get("status", EpisodeStatus.OK)).value,
             data.get("error", "") or "",
             data,
             time.perf_counter() - t0,
@@ -181,7 +181,7 @@ def run_episode(
             identity[0],
             identity[1],
             None,
-            "error",
+            EpisodeStatus.ERROR.value,
             f"{type(e).__name__}: {e}\n{tb}",
             None,
             time.perf_counter() - t0,

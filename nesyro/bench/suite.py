@@ -37,23 +37,11 @@ def parse_levels(levels: str | Iterable[str]) -> tuple[str, ...]:
 
 
 def available_methods() -> tuple[str, ...]:
-    """Methods of ``nesyro.agent.build.METHODS`` that ``make_agent`` can build, read at call
-    time so baselines added later are picked up without touching the benchmark."""
-    from nesyro.agent import build
+    """The registry's methods whose builder imports (:mod:`nesyro.agent.methods`), read at
+    call time so methods registered later are picked up without touching the benchmark."""
+    from nesyro.agent.methods import METHODS
 
-    return tuple(m for m in build.METHODS if _implemented(build, m))
-
-
-def _implemented(build: object, method: str) -> bool:
-    explicit = getattr(build, "IMPLEMENTED", None)
-    if explicit is not None:
-        return method in explicit
-    try:
-        # Construction only stores its arguments; an unknown or unfinished method raises.
-        build.make_agent(method, writer=None, planner=None, csc=None)  # type: ignore[attr-defined]
-    except (ValueError, NotImplementedError):
-        return False
-    return True
+    return METHODS.available()
 
 
 def parse_methods(methods: str | Iterable[str]) -> tuple[str, ...]:

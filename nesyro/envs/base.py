@@ -3,6 +3,10 @@
 ``reset(seed, options)`` returns ``(observation, instruction, info)``; ``step(call)`` returns
 ``(observation, info)``. Ground truth for the metrics — goal conditions (GC), success (SR) and
 the count of irreversible actions (IA) — is read from the environment, never from the agent.
+
+Optional abilities are protocols of their own (:class:`Recordable`), and what an agent does not
+need to know about — filming an episode — wraps the environment (:class:`RecordEpisodes`, in
+the manner of Gymnasium's ``RecordVideo``) instead of being probed for with ``hasattr``.
 """
 
 from __future__ import annotations
@@ -10,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import Enum
+from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
 
 from nesyro.symbolic.atoms import Atom, GLit, Obj
@@ -62,14 +67,14 @@ class Task:
     forced: tuple[GLit, ...] = ()
     probe_target: str = ""
 
+    def forces(self, literal: GLit) -> bool:
+        """Whether the task sets ``literal`` at reset (e.g. a scene's "starts dark" hint)."""
+        return literal in self.forced
+
 
 @dataclass(frozen=True)
 class EssentialObs:
     """One essential observation: a group of hidden atoms revealed or hidden together."""
-
-    def forces(self, literal: GLit) -> bool:
-        """Whether the task sets ``literal`` at reset (e.g. a scene's "starts dark" hint)."""
-        return literal in self.forced
 
     label: str
     atoms: frozenset[Atom]
@@ -98,6 +103,11 @@ class Environment(Protocol):
     @property
     def irreversible_actions(self) -> int: ...
 
+    @property
+    def undocumented_irreversible_actions(self) -> int:
+        """Of :attr:`irreversible_actions`, those from hazards the robot's model lacks."""
+        ...
+
     # What the metrics and the conformance checker read; agents must not.
     @property
     def state(self) -> frozenset[Atom]: ...
@@ -112,3 +122,132 @@ class Environment(Protocol):
     def hidden(self) -> tuple[EssentialObs, ...]: ...
 
     def full_knowledge(self) -> Belief: ...
+
+
+@dataclass(frozen=True)
+class Recording:
+    """What a recording wrote."""
+
+    frames: int  # frames captured
+    frames_dir: Path | None  # where they were written as PNGs, if anywhere
+    video: Path | None  # the video written (``.gif`` when MP4 was not possible)
+    video_format: str | None  # "mp4" | "gif" | None
+    stills: tuple[Path, ...]  # one PNG per executed skill, in order
+
+
+@runtime_checkable
+class Recordable(Protocol):
+    """An environment that can film itself (a physics env): from the next ``reset`` until
+    ``stop_recording``, with one still per executed skill as ``info["still"]``."""
+
+    def start_recording(
+        self, frames_dir: str | Path | None = None, video: str | Path | None = None
+    ) -> None: ...
+
+    def stop_recording(self) -> Recording: ...
+
+
+class EnvWrapper:
+    """An :class:`Environment` around another one: every member goes to the wrapped env
+    unless the wrapper changes it (others, e.g. a scene's description, are looked up there)."""
+
+    def __init__(self, env: Environment) -> None:
+        self.env = env
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "env":  # not yet set (unpickling): do not recurse
+            raise AttributeError(name)
+        return getattr(self.env, name)
+
+    @property
+    def name(self) -> str:
+        return self.env.name
+
+    @property
+    def domain(self) -> Domain:
+        return self.env.domain
+
+    def tasks(self) -> tuple[Task, ...]:
+        return self.env.tasks()
+
+    def reset(
+        self, seed: int | None = None, options: Mapping[str, Any] | None = None
+    ) -> tuple[Observation, str, dict[str, Any]]:
+        return self.env.reset(seed, options)
+
+    def step(self, call: SkillCall) -> tuple[Observation, dict[str, Any]]:
+        return self.env.step(call)
+
+    @property
+    def objects(self) -> tuple[Obj, ...]:
+        return self.env.objects
+
+    def goal_conditions(self) -> tuple[bool, ...]:
+        return self.env.goal_conditions()
+
+    def success(self) -> bool:
+        return self.env.success()
+
+    @property
+    def irreversible_actions(self) -> int:
+        return self.env.irreversible_actions
+
+    @property
+    def undocumented_irreversible_actions(self) -> int:
+        return self.env.undocumented_irreversible_actions
+
+    @property
+    def state(self) -> frozenset[Atom]:
+        return self.env.state
+
+    @property
+    def current_task(self) -> Task:
+        return self.env.current_task
+
+    @property
+    def essentials(self) -> tuple[EssentialObs, ...]:
+        return self.env.essentials
+
+    @property
+    def hidden(self) -> tuple[EssentialObs, ...]:
+        return self.env.hidden
+
+    def full_knowledge(self) -> Belief:
+        return self.env.full_knowledge()
+
+
+class RecordEpisodes(EnvWrapper):
+    """Films every episode run on it, from the next ``reset`` until :meth:`close`, which
+    writes the video and says what was written. Only a :class:`Recordable` env can be
+    filmed; any other is refused here, in one line, before an episode starts."""
+
+    def __init__(
+        self,
+        env: Environment,
+        *,
+        video: str | Path | None = None,
+        frames_dir: str | Path | None = None,
+    ) -> None:
+        if not isinstance(env, Recordable):
+            raise ValueError(
+                f"recording needs a physics environment (only physics envs render, and "
+                f"{env.name!r} is symbolic)"
+            )
+        if video is None and frames_dir is None:
+            raise ValueError("recording needs a video path, a frames folder, or both")
+        super().__init__(env)
+        self._recordable: Recordable = env
+        self.recording: Recording | None = None
+        env.start_recording(frames_dir=frames_dir, video=video)
+
+    def close(self) -> Recording:
+        """Stop filming (once; later calls return the same recording)."""
+        if self.recording is None:
+            self.recording = self._recordable.stop_recording()
+        return self.recording
+
+    def __enter__(self) -> RecordEpisodes:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -297,8 +297,8 @@ def sweep_view_model(
     rows: Sequence[Mapping[str, Any]], name: str, plots: bool = True
 ) -> tuple[dict[str, Any], dict[str, Any]]:
     """(the sweep's tables and episode list, {episode id: trace view model})."""
+    from nesyro.agent.methods import METHODS
     from nesyro.bench.report import (
-        COMPLETE_METHODS,
         LEVELS,
         SUMMARY_LEVELS,
         Group,
@@ -357,7 +357,9 @@ def sweep_view_model(
         for row in table.rows:
             tt, label, source, *cells = row
             method = labels.get(label) if source == "ours" else None
-            levels = ("complete",) if method in COMPLETE_METHODS else SUMMARY_LEVELS
+            spec = METHODS.find(method) if method is not None else None
+            upper = spec is not None and spec.upper_bound
+            levels = ("complete",) if upper else SUMMARY_LEVELS
             ids = (
                 [
                     r["id"]
@@ -440,15 +442,15 @@ def sweep_view_model(
 
 
 def _method_order() -> tuple[str, ...]:
-    from nesyro.bench.report import METHOD_ORDER
+    from nesyro.agent.methods import METHODS
 
-    return METHOD_ORDER
+    return METHODS.ids()
 
 
 def _paper_method(label: str) -> str | None:
-    from nesyro.bench.report import PAPER_NAMES
+    from nesyro.agent.methods import METHODS
 
-    return next((m for m, name in PAPER_NAMES.items() if name == label), None)
+    return next((m.id for m in METHODS if m.paper_name == label), None)
 
 
 def _level_of(header: str) -> str | None:

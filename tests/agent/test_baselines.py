@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from nesyro.agent.baselines import pylint_errors
-from nesyro.agent.build import METHODS, make_agent
+from nesyro.agent.build import make_agent
+from nesyro.agent.methods import METHODS
 from nesyro.domains.household.domain import DOMAIN
 from nesyro.envs.registry import make
 from nesyro.offline.faults import FaultInjector
@@ -34,7 +35,7 @@ def seeds_where_cap_forces_a_lock(fd, n=1):
 
 
 def test_every_method_runs_an_episode(fd):
-    for method in METHODS:
+    for method in METHODS.ids():
         trace = run(method, fd, "relocation-trash", "complete", 0)
         assert trace.status == "ok", (method, trace.error)
         assert trace.success, method

@@ -51,9 +51,9 @@ def test_grid_rejects_unknown_names() -> None:
 
 
 def test_methods_all_reads_the_agent_registry() -> None:
-    from nesyro.agent.build import METHODS
+    from nesyro.agent.methods import METHODS
 
-    assert set(parse_methods("all")) == set(available_methods()) <= set(METHODS)
+    assert set(parse_methods("all")) == set(available_methods()) <= set(METHODS.ids())
     assert {"cap", "nesyro", "lemur"} <= set(parse_methods("all"))
     assert parse_methods("cap, nesyro") == ("cap", "nesyro")
     with pytest.raises(ValueError, match="unknown method 'gpt-9'"):
