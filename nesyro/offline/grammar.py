@@ -158,12 +158,7 @@ def _derived(domain: Domain, lex: Lexicon) -> Lexicon:
     verbs: dict[str, str] = {}
     separable: dict[str, tuple[str, tuple[str, ...]]] = {}
     for s in domain.skills:
-        core = s.name.split("_")
-        while len(core) > 1 and core[-1] in nounish:  # open_drawer -> open
-            core.pop()
-        phrases = [" ".join(core), core[0]]
-        phrases += [a for p in phrases for a in _ALIASES.get(p, ())]
-        for p in phrases:
+        for p in _skill_phrases(s, nounish):
             verbs.setdefault(p, s.name)
             words = p.split()
             if len(words) == 2 and words[1] in _PARTICLES:
@@ -211,10 +206,23 @@ def _placements(domain: Domain, dest_type: str) -> list[str]:
     return out
 
 
+def _skill_phrases(skill: Skill, nounish: set[str]) -> list[str]:
+    """The verbs a skill's name gives: without trailing nouns, and its head word
+    (``open_drawer`` -> "open"; ``switch_on`` -> "switch on", "switch", "turn on")."""
+    core = skill.name.split("_")
+    while len(core) > 1 and core[-1] in nounish:
+        core.pop()
+    phrases = list(dict.fromkeys([" ".join(core), core[0]]))
+    return phrases + [a for p in phrases for a in _ALIASES.get(p, ())]
+
+
 def _purpose(skill: Skill) -> Lit | None:
-    """What a skill is for: its first effect (``open_drawer`` -> ``drawer_open(?d)``,
-    ``throw_away`` -> ``in_bin(?o, ?b)``); later effects are bookkeeping."""
-    return skill.effects[0] if skill.effects else None
+    """What a skill is for: its first effect about its first parameter, else its first effect
+    (``open_drawer`` -> ``drawer_open(?d)``, ``throw_away`` -> ``in_bin(?o, ?b)``,
+    ``turn_on_light`` -> ``lit()``); the other effects are bookkeeping."""
+    first = skill.params[0][0] if skill.params else None
+    about = [e for e in skill.effects if first in e.args]
+    return about[0] if about else (skill.effects[0] if skill.effects else None)
 
 
 def _a(word: str) -> str:
@@ -343,6 +351,16 @@ class _Parser:
         }
         phrases = [(tuple(p.split()), a) for p, a in lexicon.verbs.items()]
         self.verb_phrases = sorted(phrases, key=lambda pa: -len(pa[0]))
+        #: skills whose names give the same verb ("open" for open_door and open_box): the
+        #: object's type picks one
+        same: dict[str, list[str]] = {}
+        for sk in domain.skills:
+            for p in _skill_phrases(sk, set(lexicon.nouns)):
+                same.setdefault(p, []).append(sk.name)
+        self.siblings: dict[str, tuple[str, ...]] = {}
+        for names in same.values():
+            for n in names:
+                self.siblings[n] = tuple(dict.fromkeys((*self.siblings.get(n, (n,)), *names)))
         self.preps = sorted((tuple(p.split()) for p in lexicon.prepositions), key=lambda p: -len(p))
 
     # -- token helpers ---------------------------------------------------------------------
@@ -503,7 +521,32 @@ class _Parser:
             return self.clause_make()
         if action == "find_out":
             return self.clause_find_out(start)
-        return self.clause_skill(start, self.domain.skill(action), particles, required)
+        return self.clause_skill(start, self.pick_skill(action), particles, required)
+
+    def pick_skill(self, name: str) -> Skill:
+        """``name``, or the sibling skill whose first parameter takes the object that follows
+        ("open the box" means open_box where "open" first named open_door)."""
+        options = self.siblings.get(name, (name,))
+        if len(options) > 1:
+            start = self.pos
+            try:
+                np: _NP | None = (
+                    self.last_subjects[0]
+                    if self.word() in _PRONOUNS and self.last_subjects
+                    else self.np("what to act on")
+                )
+            except InstructionError:
+                np = None
+            self.pos = start
+            if np is not None and np.kind != "place":
+                types = self.types_of(np)
+                for o in options:
+                    sk = self.domain.skill(o)
+                    if sk.params and all(
+                        t is not None and self.domain.is_a_type(t, sk.params[0][1]) for t in types
+                    ):
+                        return sk
+        return self.domain.skill(name)
 
     def particle(self, particles: Sequence[str], required: bool, verb: str) -> None:
         if particles and self.accept(*particles):
@@ -573,7 +616,7 @@ class _Parser:
         return self.relocate(subjects, target, verb, purpose.predicate), False
 
     def check_types(self, np: _NP, allowed: Sequence[str], verb: str) -> None:
-        types = {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
+        types = self.types_of(np)
         ok = np.kind != "place" and all(
             t is not None and any(self.domain.is_a_type(t, a) for a in allowed) for t in types
         )
@@ -649,7 +692,7 @@ class _Parser:
     def contents(self, np: _NP) -> str:
         """The predicate that says what ``np`` holds: a unary fact sensed by a skill that also
         senses what lies in it (``look_in`` senses ``empty(?d)`` and ``in_drawer(?o, ?d)``)."""
-        types = {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
+        types = self.types_of(np)
         for s in self.domain.skills:
             for v, t in s.params:
                 if not all(x is not None and self.domain.is_a_type(x, t) for x in types):
@@ -1156,6 +1199,10 @@ class _Parser:
         return _NP(
             text, "set", type=type_name, count=count, candidates=candidates, condition=condition
         )
+
+    def types_of(self, np: _NP) -> set[str | None]:
+        """The types a noun phrase's objects have (a set's own type)."""
+        return {np.type} if np.kind != "named" else {self.objects[n].type for n in np.names}
 
     def of_type(self, type_name: str) -> tuple[str, ...]:
         return self.domain.objects_of(self.objects.values(), type_name)

@@ -34,6 +34,8 @@ KITCHEN = Domain(
         TypeDef("sink", "spot", "the sink"),
         TypeDef("utensil", doc="a small tool"),
         TypeDef("appliance", doc="a machine that can run"),
+        TypeDef("cupboard", doc="a cupboard with a door"),
+        TypeDef("tap", doc="a water tap"),
         TypeDef("kind", doc="what a utensil really is"),
     ),
     (
@@ -42,6 +44,8 @@ KITCHEN = Domain(
         Predicate("holding", (("?u", "utensil"),), "the hand holds u"),
         Predicate("hand_free", (), "the hand holds nothing"),
         Predicate("running", (("?a", "appliance"),), "appliance a is running"),
+        Predicate("ajar", (("?c", "cupboard"),), "the door of cupboard c is open"),
+        Predicate("flowing", (("?t", "tap"),), "water flows from tap t"),
         Predicate("resembles", (("?u", "utensil"), ("?k", "kind")), "u looks like a k"),
         Predicate(
             "kind_of",
@@ -80,6 +84,8 @@ KITCHEN = Domain(
             pre=L("hand_free()"),
             effects=L("running(?a)"),
         ),
+        Skill("open_cupboard", (("?c", "cupboard"),), "Open cupboard c.", effects=L("ajar(?c)")),
+        Skill("open_tap", (("?t", "tap"),), "Open tap t.", effects=L("flowing(?t)")),
         Skill(
             "examine",
             (("?u", "utensil"),),
@@ -98,6 +104,8 @@ OBJECTS = (
     Obj("basin", "sink"),
     Obj("stove", "appliance"),
     Obj("kettle", "appliance"),
+    Obj("high_cupboard", "cupboard"),
+    Obj("cold_tap", "tap"),
     Obj("fork_1", "utensil"),
     Obj("fork_2", "utensil"),
     Obj("knife_1", "utensil"),
@@ -148,6 +156,8 @@ PARSES = [
     ("find out whether fork_2 is a fork", ["know whether kind_of(fork_2, fork)"]),
     ("check whether the kettle is running", ["know whether running(kettle)"]),
     ("put all the spoons into the basin", ["soaking/utensil/None/spoon/basin"]),
+    ("open the cupboard", ["ajar(high_cupboard)"]),
+    ("open the cold tap and then open the cupboard", ["flowing(cold_tap)", "ajar(high_cupboard)"]),
 ]
 
 
