@@ -88,12 +88,11 @@ class LocalServer:
                     return self
                 if line:
                     continue
-            if self.proc.poll() is not None:
+            code = self.proc.poll()
+            if code is not None:
                 err = self.stderr_tail()
                 self.stop()
-                raise RuntimeError(
-                    f"local server exited with code {self.proc.returncode}: {err or '(no output)'}"
-                )
+                raise RuntimeError(f"local server exited with code {code}: {err or '(no output)'}")
 
     def stderr_tail(self, n: int = 400) -> str:
         if self._stderr is None:
