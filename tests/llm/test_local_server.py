@@ -23,7 +23,7 @@ def test_the_package_runs_as_the_server() -> None:
         check=True,
     )
     assert out.stdout.startswith("usage: python -m nesyro.llm.local")
-    assert "--echo" not in out.stdout and "--chat-format" in out.stdout
+    assert "--chat-format" in out.stdout and "--max-tokens-cap" in out.stdout
 
 
 def test_a_server_that_cannot_start_is_one_clear_error(tmp_path: Path) -> None:
