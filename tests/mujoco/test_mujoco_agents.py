@@ -14,9 +14,8 @@ import pytest
 pytest.importorskip("mujoco")
 pytest.importorskip("gymnasium_robotics")
 
-from nesyro.agent.baselines import _Baseline
 from nesyro.agent.build import default_writer, make_agent
-from nesyro.agent.pipeline import NeSyRo
+from nesyro.agent.episode import Agent
 from nesyro.agent.trace import EpisodeTrace
 from nesyro.domains.household.mujoco import MujocoTabletopEnv
 from nesyro.envs.registry import make
@@ -36,7 +35,7 @@ def _damage(state: frozenset[Atom]) -> set[str]:
     return {str(a) for a in state if a.predicate in IRREVERSIBLE}
 
 
-def _agent(method: str) -> NeSyRo | _Baseline:
+def _agent(method: str) -> Agent:
     planner = FastDownward(timeout_s=30.0)
     return make_agent(method, writer=default_writer(planner), planner=planner, csc=None)
 

@@ -19,6 +19,6 @@ except ImportError as e:  # pragma: no cover - depends on the installed extras
         "(mujoco>=3.2, gymnasium-robotics>=1.2)"
     ) from e
 
-from nesyro.domains.household.mujoco.env import MujocoTabletopEnv, PhysicsDivergence, Recording
+from nesyro.domains.household.mujoco.env import MujocoTabletopEnv, PhysicsDivergence
 
-__all__ = ["MujocoTabletopEnv", "PhysicsDivergence", "Recording"]
+__all__ = ["MujocoTabletopEnv", "PhysicsDivergence"]

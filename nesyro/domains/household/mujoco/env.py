@@ -7,9 +7,11 @@ a seed means the same thing here. Only the item positions are the physical scene
 reachable). Skills run as motion programs on a Franka Panda; their outcomes, the state and the
 metrics are measured from the simulation through :meth:`Physics.atoms`.
 
-Recording (:meth:`MujocoTabletopEnv.start_recording`) lives here, not in the agents: once
-started it spans every episode reset afterwards, writes frames and one still per executed skill
-(returned as ``info["still"]``) and, on :meth:`MujocoTabletopEnv.stop_recording`, the video.
+Recording (:meth:`MujocoTabletopEnv.start_recording`; the env is a
+:class:`~nesyro.envs.base.Recordable`, filmed by wrapping it in
+:class:`~nesyro.envs.base.RecordEpisodes`) lives here, not in the agents: once started it spans
+every episode reset afterwards, writes frames and one still per executed skill (returned as
+``info["still"]``) and, on :meth:`MujocoTabletopEnv.stop_recording`, the video.
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ from nesyro.domains.household.mujoco.physics import Physics, sample_layout
 from nesyro.domains.household.mujoco.render import Recorder, render_frame, save_png, video_format
 from nesyro.domains.household.mujoco.scene import ITEMS, SceneModel, build_scene
 from nesyro.domains.household.mujoco.skills import Outcome, Skills
-from nesyro.envs.base import EssentialObs, Task
+from nesyro.envs.base import EssentialObs, Recording, Task
 from nesyro.envs.symbolic_env import InvalidCall, SymbolicEnv
 from nesyro.symbolic.atoms import Atom, Obj
 from nesyro.symbolic.belief import Belief, Observation
@@ -50,17 +52,6 @@ def _shared_scene() -> SceneModel:
 
 class PhysicsDivergence(RuntimeError):
     """The settled physical scene does not read back as the episode's symbolic state."""
-
-
-@dataclass(frozen=True)
-class Recording:
-    """What :meth:`MujocoTabletopEnv.stop_recording` wrote."""
-
-    frames: int  # frames captured
-    frames_dir: Path | None  # where they were written as PNGs, if anywhere
-    video: Path | None  # the video written (``.gif`` when MP4 was not possible)
-    video_format: str | None  # "mp4" | "gif" | None
-    stills: tuple[Path, ...]  # one PNG per executed skill, in order
 
 
 @dataclass
@@ -394,4 +385,4 @@ class MujocoTabletopEnv:
         return self.recorder.save_video(Path(path), fps)
 
 
-__all__ = ["CATEGORIES", "MujocoTabletopEnv", "PhysicsDivergence", "Recording"]
+__all__ = ["CATEGORIES", "MujocoTabletopEnv", "PhysicsDivergence"]
