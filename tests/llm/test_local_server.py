@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from nesyro.llm.local.engine import render_chat
 from nesyro.llm.local.launch import LocalServer
 
 
@@ -35,3 +36,36 @@ def test_a_server_that_cannot_start_is_one_clear_error(tmp_path: Path) -> None:
     assert message.startswith("local server exited with code 2: error:")
     assert str(missing) in message and "\n" not in message
     assert srv.proc is None and srv.pid is None
+
+
+def test_gemma_markup_folds_the_system_text_into_the_next_user_turn() -> None:
+    text = render_chat(
+        [
+            {"role": "system", "content": "Be brief."},
+            {"role": "user", "content": [{"type": "text", "text": "Hi"}]},
+            {"role": "assistant", "content": "Hello"},
+            {"role": "user", "content": "Bye"},
+        ]
+    )
+    assert text == (
+        "<bos><start_of_turn>user\nBe brief.\n\nHi<end_of_turn>\n"
+        "<start_of_turn>model\nHello<end_of_turn>\n"
+        "<start_of_turn>user\nBye<end_of_turn>\n"
+        "<start_of_turn>model\n"
+    )
+    assert render_chat([{"role": "user", "content": "x"}], "chatml").endswith(
+        "<|im_start|>assistant\n"
+    )
+
+
+@pytest.mark.parametrize(
+    ("messages", "fmt", "error"),
+    [
+        ([], "gemma", "messages must not be empty"),
+        ([{"role": "robot", "content": "x"}], "gemma", "each message needs a role"),
+        ([{"role": "user", "content": "x"}], "llama9", "unknown chat format 'llama9'"),
+    ],
+)
+def test_bad_chat_input_is_one_line_error(messages: list, fmt: str, error: str) -> None:
+    with pytest.raises(ValueError, match=error):
+        render_chat(messages, fmt)
