@@ -131,7 +131,8 @@ def test_recursion_terminates_with_a_clear_failure_when_nothing_can_be_probed(fd
     skills = tuple(dataclasses.replace(s, probe_safe=False) if s.name == "turn_on_light" else s
                    for s in domain.skills)
     scene = Scene("dark-unsafe-switch", "", dataclasses.replace(domain, skills=skills),
-                  tabletop.SCENE.tasks, tabletop.SCENE.build)
+                  tabletop.SCENE.tasks, tabletop.SCENE.build,
+                  essential_kinds=tabletop.SCENE.essential_kinds)
     env = SymbolicEnv(scene)
     seed = _first_seed(env, "auxiliary-drawer",
                        lambda e: any(a == Atom("lit") for x in e.hidden for a in x.atoms))
