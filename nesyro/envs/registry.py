@@ -87,12 +87,27 @@ def load_plugins(entry_points: Iterable[metadata.EntryPoint] | None = None) -> N
                 for s in found:
                     register(s)
         except Exception as e:  # a broken plug-in must not take the others down
+            if _removed_from_nesyro(ep, e):
+                continue
             first = (str(e).splitlines() or [""])[0]
             print(
                 f"nesyro: environment plug-in {ep.name!r} ({ep.value}) failed to load: "
                 f"{type(e).__name__}: {first}",
                 file=sys.stderr,
             )
+
+
+def _removed_from_nesyro(ep: metadata.EntryPoint, error: Exception) -> bool:
+    """A domain folder deleted from nesyro's own tree while its (editable) install still names
+    it: the package is simply gone, which is no error worth a warning."""
+    dist = getattr(ep, "dist", None)
+    return (
+        isinstance(error, ModuleNotFoundError)
+        and dist is not None
+        and dist.metadata["Name"] == "nesyro"
+        and error.name is not None
+        and (ep.module == error.name or ep.module.startswith(error.name + "."))
+    )
 
 
 def names() -> tuple[str, ...]:

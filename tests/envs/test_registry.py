@@ -113,3 +113,24 @@ def spec_domain():  # type: ignore[no-untyped-def]
     from nesyro.domains.household.domain import DOMAIN
 
     return DOMAIN
+
+
+class _DeletedFolderEntryPoint:
+    """nesyro's own metadata naming a domain folder that was deleted from the tree."""
+
+    name = "gone"
+    value = "nesyro.domains.gone_domain:register_envs"
+    module = "nesyro.domains.gone_domain"
+    group = registry.GROUP
+    dist = metadata.distribution("nesyro")
+
+    def load(self) -> object:
+        return metadata.EntryPoint(self.name, self.value, self.group).load()
+
+
+def test_a_deleted_domain_folder_just_disappears(
+    capsys: pytest.CaptureFixture[str], fresh_registry: None
+) -> None:
+    load_plugins([_DeletedFolderEntryPoint()])  # type: ignore[list-item]
+    assert capsys.readouterr().err == ""
+    assert registry._SPECS == {}
