@@ -1,8 +1,12 @@
 from __future__ import annotations
 
 import json
+import socket
 import subprocess
 import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -90,3 +94,116 @@ def test_planner_timeout_is_one_line_exit_2() -> None:
     res = run("episode", "--task", "longhorizon-dice", "--timeout", "0.001")
     assert res.returncode == 2 and "timeout" in res.stderr.lower()
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+# -- nesyro run: run errors, free-text instructions --------------------------------------------
+def _trace(path: Path) -> dict[str, Any]:
+    return json.loads(path.read_text(encoding="utf-8"))
+
+
+@pytest.fixture
+def silent_endpoint() -> Iterator[str]:
+    """An OpenAI-compatible URL whose server accepts connections and never answers."""
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(8)
+        yield f"http://127.0.0.1:{sock.getsockname()[1]}/v1"
+
+
+def test_an_endpoint_timeout_is_a_run_error_on_stderr_and_exit_1(
+    tmp_path: Path, silent_endpoint: str
+) -> None:
+    config = tmp_path / "nesyro.toml"
+    config.write_text(
+        f'[llm]\nwriter = "openai-compatible"\nbase_url = "{silent_endpoint}"\n'
+        'model = "m"\ntimeout_s = 0.5\nmax_retries = 0\n',
+        encoding="utf-8",
+    )
+    trace = tmp_path / "t.json"
+    for method in ("nesyro", "cap", "llm-planner"):
+        res = run(
+            "run", "--task", "relocation-trash", "--level", "complete", "--method", method,
+            "--no-csc", "--quiet", "--config", str(config), "--trace", str(trace),
+        )  # fmt: skip
+        assert res.returncode == 1, (method, res.stdout, res.stderr)
+        assert "run error:" in res.stderr and "timed out" in res.stderr
+        assert "run error" not in res.stdout and "Traceback" not in res.stderr
+        data = _trace(trace)
+        assert data["status"] == "error" and data["outcome"] == "error"
+        assert data["error"].startswith("EndpointFailure: writer endpoint failed (timeout)")
+
+
+def test_a_cassette_miss_is_a_run_error_on_stderr(tmp_path: Path) -> None:
+    from nesyro.llm.cassette import Cassette
+
+    cassette = tmp_path / "empty.sqlite"
+    Cassette(cassette, "record").close()
+    res = run(
+        "run", "--task", "relocation-trash", "--level", "complete", "--no-csc", "--quiet",
+        "--llm", "openai-compatible:m", "--replay", str(cassette),
+    )  # fmt: skip
+    assert res.returncode == 1, res.stderr
+    assert "run error: CassetteMiss" in res.stderr and "CassetteMiss" not in res.stdout
+
+
+def test_run_gives_the_writer_another_phrasing_and_judges_the_tasks_goal(tmp_path: Path) -> None:
+    trace = tmp_path / "t.json"
+    common = ("--level", "complete", "--no-csc", "--method", "cap", "--faults", "none")
+    res = run(
+        "run", "--task", "interaction-one", "--instruction", "please open one drawer",
+        *common, "--trace", str(trace),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "please open one drawer" in res.stdout  # the writer's instruction, shown
+    data = _trace(trace)
+    assert data["instruction"] == "please open one drawer"
+    assert data["task"] == "interaction-one" and data["success"] is True
+    # the same words with another task: what the writer does, judged on that task's goal
+    res = run(
+        "run", "--task", "relocation-trash", "--instruction", "please open one drawer",
+        *common, "--trace", str(trace), "--quiet",
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = _trace(trace)
+    assert data["task"] == "relocation-trash" and data["success"] is False
+    assert [s["call"].split("(")[0] for s in data["trajectory"]] == ["open_drawer"]
+
+
+def test_run_without_a_task_runs_the_instruction_unjudged(tmp_path: Path) -> None:
+    trace = tmp_path / "t.json"
+    res = run(
+        "run", "--instruction", "open a drawer", "--level", "complete", "--no-csc",
+        "--faults", "none", "--trace", str(trace),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert "not judged" in res.stdout
+    data = _trace(trace)
+    assert data["task"] == "" and data["success"] is None and data["gc"] is None
+    assert data["outcome"] == "not_judged"
+    assert any(s["call"].startswith("open_drawer") and s["success"] for s in data["trajectory"])
+
+
+def test_run_refuses_an_empty_instruction_and_an_unknown_method() -> None:
+    res = run("run", "--instruction", " ", "--no-csc")
+    assert res.returncode == 2 and "--instruction is empty" in res.stderr
+    res = run("run", "--method", "fly", "--no-csc")
+    assert res.returncode == 2
+    assert "unknown method 'fly'; methods are: cap, lemur, codesift" in res.stderr
+
+
+@pytest.mark.csc
+def test_the_issues_free_phrasing_of_relocation_tomatoes_is_judged_on_its_goal(
+    tmp_path: Path,
+) -> None:
+    trace = tmp_path / "t.json"
+    res = run(
+        "run", "--task", "relocation-tomatoes", "--instruction",
+        "carry a pair of tomatoes over to the plate", "--level", "high", "--seed", "0",
+        "--trace", str(trace),
+    )  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    data = _trace(trace)
+    assert data["task"] == "relocation-tomatoes" and data["level"] == "high"
+    assert data["instruction"] == "carry a pair of tomatoes over to the plate"
+    assert data["goal_conditions"] and data["success"] is True
+    assert data["irreversible_actions"] == 0
