@@ -152,9 +152,11 @@ def new_reading_mistake(kind: str, request: WriteRequest, rng: random.Random) ->
         stated = hints(request)
         if not stated:
             return None
-        marks = (*dict.fromkeys(str(h.atom) for h in stated), *_hint_words(request, stated))
+        words = _hint_words(request, stated)
+        marks = (*dict.fromkeys(str(h.atom) for h in stated), *words)
         said = " and ".join(str(h) for h in stated)
-        return Mistake(kind, f"ignored the hint that {said}", (), marks)
+        heard = f"{'/'.join(map(repr, words))}: " if words else ""
+        return Mistake(kind, f"ignored the hint in the instruction ({heard}{said})", (), marks)
     read = read_goal(request)
     if read is None or request.goal_hint is not None:
         return None
