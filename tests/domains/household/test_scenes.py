@@ -1,4 +1,4 @@
-"""The benchmark scenes: reachability, observability levels, hazards, metrics, noise."""
+"""The household benchmark scenes: reachability, observability levels, hazards, metrics, noise."""
 
 from __future__ import annotations
 
