@@ -44,7 +44,8 @@
   function header(vm) {
     var d = vm.header;
     var fields = [
-      ["task", d.task + (d.task_type ? " (" + d.task_type + ")" : "")],
+      ["task", d.task ? d.task + (d.task_type ? " (" + d.task_type + ")" : "") :
+        "none (a free-text instruction, not judged)"],
       ["instruction", d.instruction],
       ["level", d.level], ["seed", d.seed], ["method", d.method], ["env", d.env],
       ["writer", d.writer], ["CSC model", d.csc_model || "none"],
@@ -52,7 +53,8 @@
     ];
     if (d.noise) fields.push(["noise", d.noise]);
     var outcome = [
-      ["result", d.status === "error" ? "error" : (d.success ? "success" : "failure")],
+      ["result", d.status === "error" ? "error" : d.success === null ? "not judged" :
+        (d.success ? "success" : "failure")],
       ["GC", fmt(d.gc, 2)], ["IA", fmt(d.irreversible_actions) +
         (d.irreversible_undocumented ? " (" + d.irreversible_undocumented + " undocumented)" : "")],
       ["probe steps", fmt(d.probes_executed)], ["wall s", fmt(d.wall_seconds, 2)],
