@@ -349,6 +349,13 @@ LAYERS = [
         id="household-is-a-plug-in",
     ),
     pytest.param(
+        ("nesyro",),
+        ("nesyro.domains.warehouse",),
+        "the example domain is a plug-in: deleting its folder and entry-point line removes it, "
+        "so nothing outside it may name it",
+        id="warehouse-is-a-plug-in",
+    ),
+    pytest.param(
         ("nesyro.llm",),
         ("nesyro.agent", "nesyro.bench", "nesyro.cli"),
         "model backends serve the agent, they do not drive it",
