@@ -144,8 +144,10 @@ def vocabulary(domain: Domain, lexicon: Lexicon | None = None) -> Lexicon:
     """The words the grammar reads ``domain``'s instructions with: ``lexicon`` (by default the
     domain's registered synonyms), over plain English, over what the domain's own names give —
     type names as nouns, skill names as verbs (``open_drawer`` -> "open", ``switch_on`` ->
-    "switch on" and "switch ... on"), predicate names as states (``drawer_open`` -> "open"), and
-    for each destination type the one relation some skill's effect achieves there."""
+    "switch on" and "switch ... on"), the rest of a scene-fact skill's name as a noun for its
+    parameter ("light" in ``turn_on_light(?w: switch)``), predicate names as states
+    (``drawer_open`` -> "open"), and for each destination type the one relation some skill's
+    effect achieves there."""
     lex = (lexicon if lexicon is not None else lexicon_for(domain)).over(ENGLISH)
     return lex.over(_derived(domain, lex))
 
@@ -154,6 +156,12 @@ def _derived(domain: Domain, lex: Lexicon) -> Lexicon:
     conv = domain.conventions
     roles = {conv.identity, conv.appearance}
     nouns = {t: t for t in domain.type_names if t != conv.category_type}
+    for s in domain.skills:  # turn_on_light(?w: switch) makes lit() true: "light" is the switch
+        p = _purpose(s)
+        if p is not None and not p.args and len(s.params) == 1:
+            for w in s.name.split("_")[1:]:
+                if w not in _PARTICLES and w not in lex.nouns:
+                    nouns.setdefault(w, s.params[0][1])
     nounish = set(nouns) | set(lex.nouns)
     verbs: dict[str, str] = {}
     separable: dict[str, tuple[str, tuple[str, ...]]] = {}
@@ -521,7 +529,15 @@ class _Parser:
             return self.clause_make()
         if action == "find_out":
             return self.clause_find_out(start)
-        return self.clause_skill(start, self.pick_skill(action), particles, required)
+        skill = self.pick_skill(action)
+        if n == 1 and not particles:  # "turn the stove on": the chosen skill's own particle
+            head = self.toks[start].text
+            particles = tuple(
+                p.split()[1]
+                for p in _skill_phrases(skill, set(self.lex.nouns))
+                if len(p.split()) == 2 and p.split()[0] == head and p.split()[1] in _PARTICLES
+            )
+        return self.clause_skill(start, skill, particles, required)
 
     def pick_skill(self, name: str) -> Skill:
         """``name``, or the sibling skill whose first parameter takes the object that follows

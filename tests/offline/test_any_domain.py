@@ -36,6 +36,7 @@ KITCHEN = Domain(
         TypeDef("appliance", doc="a machine that can run"),
         TypeDef("cupboard", doc="a cupboard with a door"),
         TypeDef("tap", doc="a water tap"),
+        TypeDef("wall_switch", doc="a switch on the wall"),
         TypeDef("kind", doc="what a utensil really is"),
     ),
     (
@@ -46,6 +47,7 @@ KITCHEN = Domain(
         Predicate("running", (("?a", "appliance"),), "appliance a is running"),
         Predicate("ajar", (("?c", "cupboard"),), "the door of cupboard c is open"),
         Predicate("flowing", (("?t", "tap"),), "water flows from tap t"),
+        Predicate("bright", (), "the kitchen is brightly lit", hidden=True, assume=True),
         Predicate("resembles", (("?u", "utensil"), ("?k", "kind")), "u looks like a k"),
         Predicate(
             "kind_of",
@@ -87,6 +89,13 @@ KITCHEN = Domain(
         Skill("open_cupboard", (("?c", "cupboard"),), "Open cupboard c.", effects=L("ajar(?c)")),
         Skill("open_tap", (("?t", "tap"),), "Open tap t.", effects=L("flowing(?t)")),
         Skill(
+            "turn_on_lamp",
+            (("?w", "wall_switch"),),
+            "Flip wall switch w: the ceiling lamp comes on.",
+            effects=L("bright()"),
+            probe_safe=True,
+        ),
+        Skill(
             "examine",
             (("?u", "utensil"),),
             "Look closely at utensil u to tell what it really is.",
@@ -106,6 +115,7 @@ OBJECTS = (
     Obj("kettle", "appliance"),
     Obj("high_cupboard", "cupboard"),
     Obj("cold_tap", "tap"),
+    Obj("door_switch", "wall_switch"),
     Obj("fork_1", "utensil"),
     Obj("fork_2", "utensil"),
     Obj("knife_1", "utensil"),
@@ -157,6 +167,8 @@ PARSES = [
     ("check whether the kettle is running", ["know whether running(kettle)"]),
     ("put all the spoons into the basin", ["soaking/utensil/None/spoon/basin"]),
     ("open the cupboard", ["ajar(high_cupboard)"]),
+    ("turn on the lamp", ["bright()"]),
+    ("turn the stove on and switch on the lamp", ["running(stove)", "bright()"]),
     ("open the cold tap and then open the cupboard", ["flowing(cold_tap)", "ajar(high_cupboard)"]),
 ]
 
@@ -170,6 +182,7 @@ def test_instructions_parse_from_the_domains_own_names(text: str, want: list[str
 def test_the_probe_flag_follows_the_skills() -> None:
     assert parse_instruction("examine fork_1", KITCHEN, OBJECTS).probe
     assert not parse_instruction("turn on the stove", KITCHEN, OBJECTS).probe
+    assert parse_instruction("turn on the lamp", KITCHEN, OBJECTS).probe
 
 
 REJECTED = [
