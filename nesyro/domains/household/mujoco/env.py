@@ -114,8 +114,7 @@ class MujocoTabletopEnv:
         obs, instruction, info = self._twin.reset(seed, options)
         seed = info["seed"]
         task = self._twin.current_task
-        world = tabletop.SCENE.build(random.Random(f"tabletop:{task.id}:{seed}"), task)
-        truth = world.state
+        truth = self._twin.state  # the seeded world with the task's forced facts
         in_drawer = {a.args[0]: a.args[1] for a in truth if a.predicate == "in_drawer"}
         on_table = [n for n in ITEMS if n not in in_drawer]
         layout = sample_layout(
@@ -142,7 +141,7 @@ class MujocoTabletopEnv:
                 f"task {task.id} seed {seed}: the settled scene reads "
                 f"+{sorted(map(str, measured - truth))} -{sorted(map(str, truth - measured))}"
             )
-        self._objects, self._state, self._task, self._ia = world.objects, measured, task, 0
+        self._objects, self._state, self._task, self._ia = self._twin.objects, measured, task, 0
         self._ia_undocumented = 0
         self._noise = float(info.get("noise", 0.0))
         self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
