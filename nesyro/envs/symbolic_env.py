@@ -84,7 +84,7 @@ class Scene:
     tasks: tuple[Task, ...]
     build: Callable[[random.Random, Task], World]
     world: WorldModel = field(default_factory=WorldModel)
-    essential_kinds: Mapping[str, EssentialKind] = field(default_factory=dict)
+    essential_kinds: Mapping[str, EssentialKind] = field(default_factory=dict, hash=False)
 
     def __post_init__(self) -> None:
         kinds = self.kinds()
