@@ -74,6 +74,11 @@ _PRONOUNS = frozenset({"it", "them", "they"})
 _QUESTION_WORDS = frozenset({"whether", "which", "what", "is", "are"})
 #: Words that may follow a verb's object as its particle ("switch the stove *on*").
 _PARTICLES = frozenset({"on", "off", "away", "out", "up", "down"})
+#: First words of a skill doc that are not its verb ("The ...", "If ...").
+_NOT_VERBS = frozenset(
+    {"the", "this", "that", "these", "when", "if", "while", "only", "once", "then", "robot",
+     "gripper", "arm", "you", "it", "its", "one", "all", "each", "any", "for", "with", "not"}
+)  # fmt: skip
 #: Plain-English verbs that mean the same as a skill-derived one ("turn on" = "switch on").
 _ALIASES: Mapping[str, tuple[str, ...]] = {
     "switch on": ("turn on",),
@@ -143,11 +148,11 @@ def tokenize(text: str, lexicon: Lexicon) -> tuple[Token, ...]:
 def vocabulary(domain: Domain, lexicon: Lexicon | None = None) -> Lexicon:
     """The words the grammar reads ``domain``'s instructions with: ``lexicon`` (by default the
     domain's registered synonyms), over plain English, over what the domain's own names give —
-    type names as nouns, skill names as verbs (``open_drawer`` -> "open", ``switch_on`` ->
-    "switch on" and "switch ... on"), the rest of a scene-fact skill's name as a noun for its
-    parameter ("light" in ``turn_on_light(?w: switch)``), predicate names as states
-    (``drawer_open`` -> "open"), and for each destination type the one relation some skill's
-    effect achieves there."""
+    type names as nouns; skill names as verbs (``open_drawer`` -> "open", ``switch_on`` ->
+    "switch on" and "switch ... on"), and the first words of skill docs ("Grasp item o ...");
+    the rest of a scene-fact skill's name as a noun for its parameter ("light" in
+    ``turn_on_light(?w: switch)``); predicate names as states (``drawer_open`` -> "open"); and
+    for each destination type the one relation some skill's effect achieves there."""
     lex = (lexicon if lexicon is not None else lexicon_for(domain)).over(ENGLISH)
     return lex.over(_derived(domain, lex))
 
@@ -171,6 +176,11 @@ def _derived(domain: Domain, lex: Lexicon) -> Lexicon:
             words = p.split()
             if len(words) == 2 and words[1] in _PARTICLES:
                 separable.setdefault(words[0], (s.name, (words[1],)))
+    for s in domain.skills:  # skill docs are imperatives: "Grasp item o ..." -> "grasp"
+        head = re.match(r"\s*([A-Za-z]+)\b", s.doc)
+        w = head.group(1).lower() if head else ""
+        if len(w) > 2 and w not in _NOT_VERBS and w not in nounish:
+            verbs.setdefault(w, s.name)
     states: dict[str, str] = {}
     for p in domain.predicates:
         if p.arity > 1 or p.name in roles:

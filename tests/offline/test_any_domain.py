@@ -1,8 +1,8 @@
 """The offline writer on a domain it was never written for: a small kitchen with its own names
 for identity (``kind_of``), appearance (``resembles``) and categories (type ``kind``), no
 lexicon at first. Its instructions parse from the domain's own words (skill, type, predicate
-and object names), the code written for them passes the verifier and does the task, and a
-lexicon registered for the domain adds synonyms without the grammar knowing the domain."""
+and object names, skill docs), the code written for them passes the verifier and does the
+task, and a lexicon registered for the domain adds synonyms without the grammar knowing it."""
 
 from __future__ import annotations
 
@@ -168,6 +168,9 @@ PARSES = [
     ("put all the spoons into the basin", ["soaking/utensil/None/spoon/basin"]),
     ("open the cupboard", ["ajar(high_cupboard)"]),
     ("turn on the lamp", ["bright()"]),
+    ("start the kettle", ["running(kettle)"]),
+    ("lay knife_1 on the worktop", ["lies_on(knife_1, worktop)"]),
+    ("flip the door switch", ["bright()"]),
     ("turn the stove on and switch on the lamp", ["running(stove)", "bright()"]),
     ("open the cold tap and then open the cupboard", ["flowing(cold_tap)", "ajar(high_cupboard)"]),
 ]
