@@ -68,18 +68,19 @@ class Lexicon:
     """Synonyms of a domain's words and what they stand for (every field optional).
 
     Phrases are lower-case and space-separated. ``verbs`` map a phrase to an action of
-    :data:`ACTIONS` or to a skill name. ``separable`` verbs take a particle after their object
-    ("throw the trash *away*"): ``head -> (action, particles)``; the particle is optional when
-    the head is also a verb. ``placement`` maps a destination type to the relation that putting
-    something there achieves, where the skills' effects leave it ambiguous; ``default_targets``
-    maps an action to the type of the destination it implies. ``nouns`` map to types: a noun
-    that is also an object's name ("plate") means that object. ``states`` map probe words
-    ("locked", "real") to predicates; ``aspects`` do the same after "the ... of". ``adjectives``
-    name objects ("top" -> ``drawer_top``). ``counters`` are unit nouns ("piece of"),
-    ``counts`` unit nouns that carry a number ("a pair of" = 2). ``conditions`` map the words of
-    a context ("in a *dark* room", "with the *lights off*") to the literal text it states
-    (``"not lit()"``); ``place_nouns`` are the rooms such a context may name. ``skill_aliases``:
-    names a model might wrongly give a skill (for the offline writer's mistakes).
+    :data:`ACTIONS` or to a skill name. ``prepositions`` introduce a destination. ``separable``
+    verbs take a particle after their object ("throw the trash *away*"): ``head -> (action,
+    particles)``; the particle is optional when the head is also a verb. ``placement`` maps a
+    destination type to the relation that putting something there achieves, where the skills'
+    effects leave it ambiguous; ``default_targets`` maps an action to the type of the
+    destination it implies. ``nouns`` map to types: a noun that is also an object's name
+    ("plate") means that object. ``states`` map probe words ("locked", "real") to predicates;
+    ``aspects`` do the same after "the ... of". ``adjectives`` name objects ("top" ->
+    ``drawer_top``). ``counters`` are unit nouns ("piece of"), ``counts`` unit nouns that carry
+    a number ("a pair of" = 2). ``conditions`` map the words of a context ("in a *dark* room",
+    "with the *lights off*") to the literal text it states (``"not lit()"``); ``place_nouns``
+    are the rooms such a context may name. ``skill_aliases``: names a model might wrongly give
+    a skill (for the offline writer's mistakes).
     """
 
     verbs: Mapping[str, str] = field(default_factory=dict)
@@ -133,10 +134,11 @@ class Lexicon:
         preds, types = set(domain.predicate_names), set(domain.type_names)
         skills = set(domain.skill_names)
         actions = {*self.verbs.values(), *(a for a, _ in self.separable.values())}
-        for a in sorted(actions - set(ACTIONS) - skills):
+        unknown = sorted(actions - set(ACTIONS) - skills) + sorted(set(self.skill_aliases) - skills)
+        if unknown:
             raise DomainError(
-                f"lexicon: unknown verb action {a!r}: use {', '.join(ACTIONS)} or a skill of "
-                f"{domain.name} ({', '.join(domain.skill_names)})"
+                f"lexicon: unknown verb action {unknown[0]!r}: use {', '.join(ACTIONS)} or a "
+                f"skill of {domain.name} ({', '.join(domain.skill_names)})"
             )
         for word, pred in (*self.placement.items(), *self.states.items(), *self.aspects.items()):
             if pred not in preds:

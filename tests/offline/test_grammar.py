@@ -239,6 +239,10 @@ def test_plurals_and_lexicon_registry() -> None:
         Lexicon(verbs={"dance": "boogie"}).check(DOMAIN)
     with pytest.raises(ValueError, match="neither one of move, make, find_out nor a skill"):
         Lexicon(verbs={"dance": "Boogie!"})
+    with pytest.raises(ValueError, match="unknown verb action 'fly'"):
+        Lexicon(skill_aliases={"fly": ("soar",)}).check(DOMAIN)
+    with pytest.raises(ValueError, match="condition 'foggy' states unknown"):
+        Lexicon(conditions={"foggy": "not visible()"}).check(DOMAIN)
 
 
 FREE_PHRASINGS = [
