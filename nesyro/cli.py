@@ -115,6 +115,35 @@ def episode_data(env_name: str, task: str, level: str, seed: int, timeout: float
     }
 
 
+@app.command("methods")
+def methods_cmd(
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable output")] = False,
+) -> None:
+    """List the methods of the registry: id, the paper's name, what each one needs."""
+    from nesyro.agent.methods import METHODS
+
+    data = [
+        {
+            "id": m.id,
+            "paper_name": m.paper_name,
+            "summary": m.summary,
+            "uses_csc": m.uses_csc,
+            "uses_llm": m.uses_llm,
+            "upper_bound": m.upper_bound,
+        }
+        for m in METHODS
+    ]
+    if as_json:
+        print(json.dumps({"methods": data}, indent=2))
+        return
+    table = Table(title="methods (run --method, bench --methods)", title_justify="left")
+    for col in ("id", "paper", "CSC", "what it does"):
+        table.add_column(col)
+    for m in data:
+        table.add_row(m["id"], m["paper_name"], "yes" if m["uses_csc"] else "-", m["summary"])
+    out.print(table)
+
+
 @app.command("episode")
 def episode_cmd(
     env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",

@@ -207,3 +207,15 @@ def test_the_issues_free_phrasing_of_relocation_tomatoes_is_judged_on_its_goal(
     assert data["instruction"] == "carry a pair of tomatoes over to the plate"
     assert data["goal_conditions"] and data["success"] is True
     assert data["irreversible_actions"] == 0
+
+
+def test_methods_lists_the_registry() -> None:
+    from nesyro.agent.methods import METHODS
+
+    res = run("methods", "--json")
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)["methods"]
+    assert [m["id"] for m in data] == list(METHODS.ids())
+    assert {m["id"] for m in data if m["uses_csc"]} == {"nesyro", "nesyro-no-lc", "nesyro-complete"}
+    assert next(m for m in data if m["id"] == "codesift")["paper_name"] == "CaP w/ CodeSift"
+    assert "LLM-Planner" in run("methods").stdout
