@@ -3,17 +3,16 @@
 Tests, CI and machines without an endpoint still need policy code, and CaP and NeSyRo must get
 the same code so that differences come from verification, validation and probes alone. So this
 writer does what a careless but competent code writer does: it reads the instruction with the
-grammar (:mod:`nesyro.offline.grammar`), takes the observation at face value and fills
-every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive_completion`
-(an unseen lock is open, a look-alike is what it looks like — unless the instruction states a
-condition, e.g. "in a dark room" (``not lit()``): then the writer takes it as known and restores
-the normal state first; ignoring that hint is one of the mistakes :mod:`nesyro.offline.faults`
-injects), and plans on that *believed* state
-with Fast Downward. Where identities are known it prefers them (it first plans with unknown
-identities taken as false). It emits the calls as Python, one per line, and a T_spec whose
-goal atoms, bindings and order constraints describe the plan it believes in — so verification
-passes on its own terms and only validation against what the robot actually knows (or a probe)
-exposes a wrong guess.
+grammar (:mod:`nesyro.offline.grammar`, any domain), takes the observation at face value and
+fills every gap with the closed-world defaults of :func:`~nesyro.symbolic.domain.naive_completion`
+(each hidden predicate's ``assume``: an unseen lock is open, a look-alike is what it looks
+like). A condition the instruction states ("in a dark room": ``not lit()``) it takes as known
+and restores first where a skill can (ignoring that hint is one of the mistakes
+:mod:`nesyro.offline.faults` injects). It plans on that *believed* state with Fast Downward;
+where identities are known it prefers them (it first plans with unknown identities taken as
+false). It emits the calls as Python, one per line, and a T_spec whose goal atoms, bindings and
+order constraints describe the plan it believes in — so verification passes on its own terms
+and only validation against what the robot actually knows (or a probe) exposes a wrong guess.
 
 Repair is re-planning: feedback is accepted but the writer simply plans again from the current
 belief, which after probes holds what was learnt.
