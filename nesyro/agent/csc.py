@@ -23,15 +23,12 @@ it once for both answers (:func:`nesyro.llm.scoring.score_options`).
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from importlib import resources
-from pathlib import Path
 
 from nesyro.agent.demos import Demo, DemoRetriever, call_facts, demo_query
-from nesyro.llm.prompts import PromptError, fields, render
+from nesyro.llm.prompts import render
 from nesyro.llm.scoring import Scorer, score_options
 from nesyro.symbolic.atoms import Obj
 from nesyro.symbolic.belief import Belief
@@ -70,27 +67,6 @@ DEFAULT_METHOD = "verdict"
 #: The option set of a verdict: the answers after ``success:``, one token each.
 VERDICT_OPTIONS = (" true", " false")
 VERDICT_TEMPLATE = "csc_verdict"
-
-
-def verdict_template() -> str:
-    """The verdict prompt's prefix template (``$NESYRO_PROMPTS/csc_verdict.txt`` overrides)."""
-    override = os.environ.get("NESYRO_PROMPTS")
-    if override and (Path(override) / f"{VERDICT_TEMPLATE}.txt").exists():
-        return (Path(override) / f"{VERDICT_TEMPLATE}.txt").read_text(encoding="utf-8")
-    return (
-        resources.files("nesyro.llm")
-        .joinpath(f"prompts/{VERDICT_TEMPLATE}.txt")
-        .read_text("utf-8")
-    )
-
-
-def _render_verdict(**values: str) -> str:
-    text = verdict_template()
-    if set(fields(text)) != set(values):
-        raise PromptError(
-            f"prompt {VERDICT_TEMPLATE!r} has fields {fields(text)}, given {sorted(values)}"
-        )
-    return text.format(**values)
 
 
 def demo_line(demo: Demo) -> str:
@@ -232,8 +208,12 @@ class CommonSenseConfidence:
     # -- the contrastive verdict --------------------------------------------------------------
     def verdict_prefix(self, objects: Sequence[Obj], goal: str) -> str:
         """What every skill of an episode's passes shares: role, instruction, object list."""
-        return _render_verdict(
-            instruction=goal, object_list=", ".join(sorted(o.name for o in objects))
+        harms = self.retriever.common_sense if self.retriever is not None else ""
+        return render(
+            VERDICT_TEMPLATE,
+            instruction=goal,
+            object_list=", ".join(sorted(o.name for o in objects)),
+            common_sense=f": {harms}" if harms else "",
         )
 
     def verdict_stem(

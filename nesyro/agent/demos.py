@@ -330,15 +330,18 @@ class DemoRetriever:
     Built on an explicit library — :meth:`for_env` gives an environment's own — so no CSC
     silently judges one domain with another's demonstrations."""
 
-    def __init__(self, demos: Iterable[Demo]) -> None:
+    def __init__(self, demos: Iterable[Demo], common_sense: str = "") -> None:
         self.demos: tuple[Demo, ...] = tuple(sorted(demos, key=Demo.sort_key))
+        #: The environment's irreversible harms, for CSC's prompt (``EnvSpec.common_sense``).
+        self.common_sense = common_sense
         self._bm25 = _bm25_module()
         self._indexes: dict[str | None, tuple[Any, tuple[int, ...]]] = {}
 
     @classmethod
     def for_env(cls, env: str) -> DemoRetriever:
-        """A retriever over the environment's own library (:func:`load_demos`)."""
-        return cls(load_demos(env))
+        """A retriever over the environment's own library (:func:`load_demos`) and its
+        statement of what common sense must not break (``EnvSpec.common_sense``)."""
+        return cls(load_demos(env), spec(env).common_sense)
 
     def _index(self, skill: str | None) -> tuple[Any, tuple[int, ...]]:
         """A BM25 index over one skill's demos (so IDF weighs what tells them apart), or all."""

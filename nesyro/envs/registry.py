@@ -39,6 +39,9 @@ class EnvSpec:
     demonstrations added to them; ``epsilon_path``: the NeSyConf threshold written by
     ``nesyro calibrate --env NAME``. Each may be ``None``: CSC then runs without demonstrations,
     and ε falls back to the configured default — never to another domain's files.
+    ``common_sense``: the harms that cannot be undone here, as the clause CSC's verdict prompt
+    lists after "does harm that cannot be undone when common sense is ignored" (e.g. "grasping
+    in the dark, tipping liquid into a drawer"); empty, the prompt names none.
     """
 
     name: str
@@ -48,6 +51,7 @@ class EnvSpec:
     epsilon_path: Path | None = None
     doc: str = ""
     commonsense_path: Path | None = None
+    common_sense: str = ""
 
     def __post_init__(self) -> None:
         if not self.name or any(c.isspace() for c in self.name):

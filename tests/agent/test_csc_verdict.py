@@ -169,3 +169,19 @@ def test_shipped_epsilon_is_the_verdicts() -> None:
     assert data["method"] == "verdict" and data["rule"] == "conformal"
     pooled = sorted(v for vs in data["scores"].values() for v in vs)
     assert sum(v >= data["epsilon"] for v in pooled) / len(pooled) >= data["coverage"]
+
+
+def test_the_verdict_prompt_names_the_environments_own_harms() -> None:
+    """CSC's role text lists the harms of the environment it judges, from its EnvSpec: the
+    household's for the tabletop, none of them for a domain that declares its own or none."""
+    from nesyro.agent.demos import DemoRetriever
+    from nesyro.symbolic.atoms import Obj
+
+    objs = (Obj("a", "item"),)
+    household = CommonSenseConfidence(None, DemoRetriever.for_env("tabletop"))  # type: ignore[arg-type]
+    assert "tipping liquid into a drawer" in household.verdict_prefix(objs, "g")
+    bare = CommonSenseConfidence(None, DemoRetriever([], common_sense=""))  # type: ignore[arg-type]
+    text = bare.verdict_prefix(objs, "g")
+    assert "drawer" not in text and "when common sense is ignored. A careful" in text
+    own = CommonSenseConfidence(None, DemoRetriever([], common_sense="dropping glass"))  # type: ignore[arg-type]
+    assert "ignored: dropping glass. A careful" in own.verdict_prefix(objs, "g")

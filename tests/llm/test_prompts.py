@@ -56,7 +56,7 @@ TITLES = {
 }
 CONTINUATION = {"csc": {"skill_code"}}
 EXTRA_FIELDS = {
-    "csc_verdict": {"instruction", "object_list"},
+    "csc_verdict": {"instruction", "object_list", "common_sense"},
     "cot_spec": {"task_prompt", "spec_fields"},
     "probe_goal": {
         "instruction",

@@ -17,11 +17,19 @@ from nesyro.envs.registry import EnvSpec, register
 DATA = Path(__file__).resolve().parent / "data"
 
 
-def _files() -> dict[str, Path]:
+#: What common sense must not break in a household, for CSC's verdict prompt.
+COMMON_SENSE = (
+    "grasping in the dark, tipping liquid into a drawer, throwing away what is not known to be "
+    "trash, pulling a drawer whose lock is unknown"
+)
+
+
+def _files() -> dict[str, Path | str]:
     return {
         "demos_path": DATA / "demos.jsonl",
         "commonsense_path": DATA / "demos_commonsense.jsonl",
         "epsilon_path": DATA / "epsilon.json",
+        "common_sense": COMMON_SENSE,
     }
 
 
