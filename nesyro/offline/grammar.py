@@ -291,6 +291,7 @@ class _Quant:
     universal: bool = False  # all / every / both-style "the whole set"
     definite: bool = False
     said: str = ""
+    partitive: bool = False  # "two of the <things>": a count out of a plural
 
 
 class _Parser:
@@ -1001,22 +1002,30 @@ class _Parser:
             self.accept("of")
             self.accept("the")
             return _Quant(2, False, True, self.span(start))
+        if self.accept("some", "any"):
+            return _Quant(None, False, False, self.span(start))
         definite = self.accept("the", "this", "that", "these", "those") is not None
         t = self.peek()
+        n: int | None = None
         if t is not None and t.kind == "num":
-            self.pos += 1
             n = int(t.text)
             if n < 1:
                 raise self.fail(f"cannot act on {n} things", "a positive count")
-            return _Quant(n, False, definite, self.span(start))
-        if (
+        elif (
             t is not None
             and t.text in self.lex.numbers
             and not (definite and t.text in ("a", "an"))
         ):
+            n = self.lex.numbers[t.text]
+        if n is None:
+            return _Quant(None, False, definite, self.span(start))
+        self.pos += 1
+        partitive = False
+        if not definite and self.word() == "of":  # "two of the tomatoes"
             self.pos += 1
-            return _Quant(self.lex.numbers[t.text], False, definite, self.span(start))
-        return _Quant(None, False, definite, self.span(start))
+            self.accept("the", "these", "those")
+            partitive = True
+        return _Quant(n, False, definite, self.span(start), partitive)
 
     def object_name_at(self) -> tuple[str, int] | None:
         """The longest run of 1-3 words that spells an object's name (``paper cup``)."""
@@ -1122,6 +1131,12 @@ class _Parser:
         )
 
     def count_of(self, q: _Quant, is_plural: bool, text: str, mass: bool = False) -> int | None:
+        if q.partitive:
+            if not is_plural and not mass:
+                raise self.fail(
+                    f"{text!r}: use the plural after {q.said!r}", "'two of the <things>'"
+                )
+            return q.count
         if q.count is not None:
             if q.count > 1 and not is_plural and not mass:
                 raise self.fail(f"{text!r}: use the plural after {q.said!r}", "'two <things>'")

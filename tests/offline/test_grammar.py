@@ -120,6 +120,10 @@ NEW_PHRASINGS = [
         ],
     ),
     ("tabletop", "is the room dark?", ["know whether lit()"]),
+    ("tabletop", "open one of the drawers", ["drawer_open/drawer/1/None/None"]),
+    ("tabletop", "open any drawer", ["drawer_open/drawer/1/None/None"]),
+    ("tabletop", "put some tomatoes on the plate", ["at/item/None/tomato/plate"]),
+    ("tabletop", "move 2 of the dice into the top drawer", ["in_drawer/item/2/die/drawer_top"]),
     (
         "tabletop",
         "look in drawer_bottom and then close it",
@@ -187,6 +191,7 @@ REJECTED = [
     ("check drawer_top", "expected 'whether', 'if', 'what'"),
     ("move a tomatoes onto the plate", "use the singular after 'a'"),
     ("move two tomato onto the plate", "use the plural after 'two'"),
+    ("put two of the tomato on the plate", "use the plural after 'two of the'"),
     ("find out whether drawer_top is purple", "did not understand 'purple' (word 6)"),
     ("find out whether holding(plate)", "plate is a surface, not an item"),
     ("open the shiny drawer", "'shiny' (word 3)"),
@@ -250,6 +255,7 @@ FREE_PHRASINGS = [
     "bring a couple of tomatoes to the plate",
     "please transfer two tomato items onto the plate",
     "take 2 tomatoes over onto the plate",
+    "put two of the tomatoes on the plate",
 ]
 
 
