@@ -31,12 +31,14 @@ Grammar (``[x]`` optional, ``x*`` repeated, ``|`` alternatives)::
     question    := ATOM | np BE ["not"] (STATE | [a] CATEGORY) ["or" ...]
     np_list     := np (("and"|",") np)*
     np          := [quant] OBJECT_NAME | [quant] [UNIT "of"] MODIFIER* NOUN
-    quant       := a | an | one | two | ... | DIGITS | the [number] | both | all [of] [the]
+    quant       := a | an | one | two | ... | DIGITS | the [number] | number "of" [the]
+                 | both [of] [the] | all [of] [the] | some | any
 
 Modifiers are adjectives, fragments of object names and categories ("a <category> <type>").
-Quantities: a number is a count, "a pair of" two; a plural without a number ("the <things>",
-"all the <things>") is ``count=None`` — "all believed candidates", resolved by the writer from
-its belief. Errors are one line naming the word that was not understood and what would have been.
+Quantities: a number is a count ("a pair of" and "two of the <things>" are two); a plural
+without a number ("the <things>", "all the <things>", "some <things>") is ``count=None`` — "all
+believed candidates", resolved by the writer from its belief. Errors are one line naming the
+word that was not understood and what would have been.
 """
 
 from __future__ import annotations
