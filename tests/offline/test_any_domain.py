@@ -154,6 +154,7 @@ PARSES = [
     ("drop two forks in the sink", ["soaking/utensil/2/fork/basin"]),
     ("move a pair of forks onto the side counter", ["lies_on/utensil/2/fork/side_counter"]),
     ("set knife_1 down on the worktop", ["lies_on(knife_1, worktop)"]),
+    ("put fork_1 down on the worktop", ["lies_on(fork_1, worktop)"]),
     ("grab spoon_1", ["holding(spoon_1)"]),
     (
         "examine knife_1",
