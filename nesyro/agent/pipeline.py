@@ -20,7 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-from nesyro.agent.calibrate import FALLBACK_EPSILON
+from nesyro.agent.calibrate import FALLBACK_EPSILON, epsilon_for
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import demo_query, relevant_observation
 from nesyro.agent.episode import EpisodeContext, Event, skill_domain
@@ -63,14 +63,27 @@ if TYPE_CHECKING:
 
 __all__ = ["DEFAULT_EPSILON", "NeSyRo", "NeSyRoConfig", "NeSyRoEpisode"]
 
-#: The ε of a config that names none; callers that know the environment pass its calibrated
-#: ε (:func:`nesyro.agent.calibrate.epsilon_for`, written by ``nesyro calibrate --env``).
+#: The ε of an episode whose config names none and whose environment has none calibrated
+#: (``nesyro calibrate --env`` writes one; :func:`nesyro.agent.calibrate.epsilon_for`).
 DEFAULT_EPSILON = FALLBACK_EPSILON
+
+
+def episode_epsilon(config: NeSyRoConfig, env: Environment) -> float:
+    """The config's ε, else the environment's calibrated one (by its registered name), else
+    :data:`DEFAULT_EPSILON` — so ``NeSyRo(...).run(make("tabletop"), ...)`` judges the
+    tabletop with the tabletop's ε, as ``nesyro run`` does, and never another domain's."""
+    if config.epsilon is not None:
+        return config.epsilon
+    try:
+        return epsilon_for(env.name, DEFAULT_EPSILON)
+    except ValueError:  # an environment nobody registered: no calibration to read
+        return DEFAULT_EPSILON
 
 
 @dataclass(frozen=True)
 class NeSyRoConfig:
-    epsilon: float = DEFAULT_EPSILON
+    #: None: the environment's calibrated ε (:func:`episode_epsilon`).
+    epsilon: float | None = None
     max_verify_rounds: int = 3
     max_depth: int = 3
     max_probes: int = 12
@@ -160,7 +173,7 @@ class NeSyRo:
             noise=noise,
             instruction=instruction,
             csc_model=self.csc.name if self.csc else None,
-            epsilon=self.config.epsilon,
+            epsilon=episode_epsilon(self.config, env),
             on_event=self.on_event,
         )
         run.oracle = self.config.oracle
@@ -399,7 +412,7 @@ class NeSyRo:
         lc_goal: Sequence[GoalItem],
     ) -> tuple[SkillValidation, tuple[Atom, ...]]:
         domain, call = run.env.domain, calls[n]
-        eps = self.config.epsilon
+        eps = run.trace.epsilon
         missing: tuple[Atom, ...] = ()
         lc_value: float | None = 1
         lc_status, feedback = "off", ""
@@ -504,7 +517,7 @@ class NeSyRo:
             object_list=object_list(run.objects, run.positions),
             demonstrations=demos,
             nesyconf=conf,
-            threshold=self.config.epsilon,
+            threshold=run.trace.epsilon,
             csc=csc,
             lc=lc,
             lc_feedback=lc_feedback,

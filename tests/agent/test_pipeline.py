@@ -200,3 +200,22 @@ def test_an_unreadable_instruction_is_a_failed_policy_not_an_error(fd) -> None:
                                                      "high", 0)
     assert trace.status == "ok" and not trace.success
     assert trace.root.status == "verification_failed"
+
+
+def test_an_unset_epsilon_is_the_environments_calibrated_one(fd: FastDownward) -> None:
+    """NeSyRo built in Python without an ε judges an environment by that environment's
+    calibrated ε (as `nesyro run` does), an explicit ε wins, and an environment nobody
+    registered falls back to the default rather than to some domain's file."""
+    from nesyro.agent.calibrate import epsilon_for
+    from nesyro.agent.pipeline import DEFAULT_EPSILON, episode_epsilon
+
+    tabletop_eps = epsilon_for("tabletop")
+    assert tabletop_eps != DEFAULT_EPSILON
+    trace = agent("nesyro-no-csc", fd).run(make("tabletop"), "interaction-one", "high", 0)
+    assert trace.epsilon == tabletop_eps
+    trace = agent("nesyro-no-csc", fd, epsilon=0.05).run(
+        make("tabletop"), "interaction-one", "high", 0
+    )
+    assert trace.epsilon == 0.05
+    unregistered = SymbolicEnv(dataclasses.replace(tabletop.SCENE, name="my-own-scene"))
+    assert episode_epsilon(NeSyRoConfig(), unregistered) == DEFAULT_EPSILON
