@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from nesyro.agent.calibrate import CALIBRATION_SEED_BASE, epsilon_for
-from nesyro.agent.demos import load_commonsense, load_demos
+from nesyro.agent.demos import DemoRetriever, load_commonsense, load_demos
 from nesyro.envs import registry
 from nesyro.envs.checker import check_env
 from nesyro.envs.registry import make, spec
@@ -138,6 +138,7 @@ def test_it_ships_its_own_demonstrations_and_epsilon() -> None:
     skills = set(s.domain.skill_names)
     assert {d.skill for d in demos} == skills
     assert all("drawer" not in d.action for d in demos)
+    assert "dark aisle" in DemoRetriever.for_env("warehouse").common_sense
     common = load_commonsense("warehouse")
     notes = " ".join(d.note for d in common)
     assert "dark" in notes and "fragile" in notes

@@ -20,6 +20,13 @@ from nesyro.envs.registry import EnvSpec, register
 
 DATA = Path(__file__).resolve().parent / "data"
 
+#: What common sense must not break in a warehouse aisle, for CSC's verdict prompt.
+COMMON_SENSE = (
+    "driving the forks under a parcel in a dark aisle, tipping a fragile parcel down the "
+    "returns chute, shipping back what is not known to hold recalled bolts, swinging a gate "
+    "whose padlock is unknown"
+)
+
 
 def _warehouse(**options: bool) -> Environment:
     from nesyro.domains.warehouse.scene import SCENE
@@ -40,6 +47,7 @@ def register_envs() -> None:
             demos_path=DATA / "demos.jsonl",
             commonsense_path=DATA / "demos_commonsense.jsonl",
             epsilon_path=DATA / "epsilon.json",
+            common_sense=COMMON_SENSE,
             doc="a forklift in a warehouse aisle (the example plug-in domain)",
         )
     )
