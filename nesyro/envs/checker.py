@@ -31,8 +31,12 @@ def check_env(
     solve: Solver,
     seeds: Sequence[int] = (0, 1, 2),
     levels: Sequence[Level] = tuple(Level),
+    absent_ok: Sequence[str] = (),
 ) -> None:
-    """Run every conformance check; ``solve(domain, problem)`` returns a plan or ``None``."""
+    """Run every conformance check; ``solve(domain, problem)`` returns a plan or ``None``.
+
+    ``absent_ok``: types the first task's scene may lack (a one-room grid has no door); a skill
+    needing one it lacks is not stepped, since it cannot be called there."""
     missing = [m for m in _PROTOCOL if not hasattr(type(env), m)]
     if missing:
         raise EnvCheckError(
@@ -49,7 +53,7 @@ def check_env(
                 _check_determinism(env, task.id, lv, seed, where)
                 _check_reveals(env, task.id, lv, seed, where)
         _check_reachable(env, task.id, seeds, solve)
-    _check_skills(env, tasks[0].id)
+    _check_skills(env, tasks[0].id, absent_ok)
 
 
 def _reset(env: Environment, task: str, lv: Level, seed: int) -> tuple[Observation, str, dict]:
@@ -123,7 +127,7 @@ def world_domain(env: Environment) -> Domain:
     return getattr(env, "world_domain", env.domain)
 
 
-def _check_skills(env: Environment, task: str) -> None:
+def _check_skills(env: Environment, task: str, absent_ok: Sequence[str] = ()) -> None:
     _reset(env, task, Level.COMPLETE, 0)
     try:
         env.step(SkillCall("no_such_skill__", ()))
@@ -135,11 +139,15 @@ def _check_skills(env: Environment, task: str) -> None:
         args = []
         for _, typ in skill.params:
             names = env.domain.objects_of(env.objects, typ)
+            if not names and typ in absent_ok:
+                break
             if not names:
                 raise EnvCheckError(
                     f"{env.name}: skill {skill.name} needs a {typ}, the scene has none"
                 )
             args.append(names[0])
+        if len(args) < skill.arity:
+            continue
         _reset(env, task, Level.COMPLETE, 0)
         before = env.state
         _, info = env.step(SkillCall(skill.name, tuple(args)))

@@ -1,0 +1,56 @@
+"""MiniGrid / BabyAI as a nesyro plug-in: environments ``babyai-<level>`` (``docs/babyai.md``).
+
+An environment nobody here wrote: its layouts, missions, hidden facts and hazards are
+MiniGrid's, and success is BabyAI's own verifier. It reaches nesyro through one entry point::
+
+    [project.entry-points."nesyro.envs"]
+    babyai = "nesyro.domains.babyai:register_envs"
+
+MiniGrid itself is imported only when an environment is built (``pip install
+"nesyro[minigrid]"``); listing the environments needs only the domain.
+"""
+
+from __future__ import annotations
+
+from nesyro.envs.base import Environment
+from nesyro.envs.registry import EnvSpec, register
+
+#: (nesyro name, gymnasium id, the paper's task type, what it asks).
+LEVELS = (
+    ("babyai-gotolocal", "BabyAI-GoToLocal-v0", "Object Interaction",
+     "go to an object among distractors in one room"),
+    ("babyai-unlocklocal", "BabyAI-UnlockLocal-v0", "Auxiliary Manipulation",
+     "open a locked door whose key lies in the same room"),
+    ("babyai-unlockpickup", "BabyAI-UnlockPickup-v0", "Auxiliary Manipulation",
+     "pick up a box behind a locked door (boxes: opening one destroys it)"),
+    ("babyai-keycorridor", "BabyAI-KeyCorridorS3R3-v0", "Long-Horizon",
+     "find a key in a side room, unlock a room and pick up the ball in it"),
+    ("babyai-putnextlocal", "BabyAI-PutNextLocal-v0", "Object Relocation",
+     "put an object next to another in one room"),
+    ("babyai-lavacrossing", "MiniGrid-LavaCrossingS9N2-v0", "Object Interaction",
+     "reach the goal square across two rivers of lava (MiniGrid's reward judges it)"),
+    ("babyai-bosslevel", "BabyAI-BossLevel-v0", "Long-Horizon",
+     "BabyAI's hardest level: nine rooms, compound missions (a stress test)"),
+)
+
+
+def _factory(name: str, gym_id: str, task_type: str, doc: str):
+    def make(**options: object) -> Environment:
+        if options:
+            raise TypeError(f"{name} takes no options")
+        from nesyro.domains.babyai.env import BabyAIEnv, LevelSpec, gym_make
+
+        env = BabyAIEnv(LevelSpec(name, gym_id, task_type, doc))
+        env._gym = gym_make(gym_id)  # fail here, in one line, if MiniGrid is missing
+        return env
+
+    return make
+
+
+def register_envs() -> None:
+    """The entry point: one environment per chosen BabyAI level."""
+    from nesyro.domains.babyai.domain import DOMAIN
+
+    for name, gym_id, task_type, doc in LEVELS:
+        register(EnvSpec(name, _factory(name, gym_id, task_type, doc), DOMAIN,
+                         doc=f"{gym_id}: {doc}"))

@@ -1,0 +1,137 @@
+"""The grid domain: BabyAI's objects named by colour and type, skills over rooms and doors.
+
+A thing is named ``<colour>_<type>`` (``red_key``), numbered where a level has several alike
+(``blue_door_1``); rooms are ``room_<col>_<row>`` of BabyAI's room grid. What a thing *is* is its
+colour (``colour_of``, the identity convention), so "a red ball" reads as a ball whose colour is
+red. Skills are motion programs (:mod:`nesyro.domains.babyai.motion`): each walks, turns and acts
+with MiniGrid's primitive actions; the symbols say only what they achieve.
+
+Hidden: a door's lock (``locked``, masked until ``check_lock`` looks at it up close) and whether
+the route a skill would walk crosses lava the robot has not seen (``lava_on_way``, revealed by
+``explore``). Hazards are MiniGrid's own: lava ends the episode; opening a box destroys it.
+"""
+
+from __future__ import annotations
+
+from nesyro.offline.lexicon import Lexicon, register_lexicon
+from nesyro.symbolic.atoms import Lit, Obj, lit
+from nesyro.symbolic.domain import Conventions, Domain, Hazard, Predicate, Skill, TypeDef
+
+#: MiniGrid's colours, in its own order (``minigrid.core.constants.COLOR_NAMES``).
+COLOURS = ("red", "green", "blue", "purple", "yellow", "grey")
+
+
+def L(*texts: str) -> tuple[Lit, ...]:
+    return tuple(lit(t) for t in texts)
+
+
+TYPES = (
+    TypeDef("thing", doc="something on the grid the robot can walk up to"),
+    TypeDef("portable", "thing", "a thing the robot can carry (one at a time)"),
+    TypeDef("key", "portable", "a key; it unlocks the door of its colour"),
+    TypeDef("ball", "portable", "a ball"),
+    TypeDef("box", "portable", "a box; opening it destroys it and leaves what it held"),
+    TypeDef("door", "thing", "a door between two rooms"),
+    TypeDef("goal", "thing", "a goal square, reached by stepping onto it"),
+    TypeDef("room", doc="a room of the grid"),
+    TypeDef("colour", doc="a colour"),
+)
+
+
+
+def _lava(target: str) -> Hazard:
+    """MiniGrid's lava: the skill's route to ``target`` crosses lava (the episode ends)."""
+    return Hazard(lit(f"lava_on_way({target})"), L("in_lava()"),
+                  "walked into lava on the way (the episode ends)")
+
+PREDICATES = (
+    Predicate("colour_of", (("?x", "thing"), ("?c", "colour")), "x is of colour c"),
+    Predicate("in_room", (("?x", "thing"), ("?r", "room")), "x is in room r (doors: both)"),
+    Predicate("connects", (("?d", "door"), ("?r", "room"), ("?s", "room")),
+              "door d leads from room r to room s"),
+    Predicate("accessible", (("?r", "room"),), "the robot can walk into room r"),
+    Predicate("door_open", (("?d", "door"),), "door d stands open"),
+    Predicate("locked", (("?d", "door"),), "door d is locked",
+              hidden=True, assume=False, prior=0.5),
+    Predicate("fits", (("?k", "key"), ("?d", "door")), "key k unlocks door d (same colour)"),
+    Predicate("carrying", (("?x", "portable"),), "the robot carries x"),
+    Predicate("hands_free", (), "the robot carries nothing"),
+    Predicate("visited", (("?x", "thing"),), "the robot has stood facing x"),
+    Predicate("picked_up", (("?x", "portable"),), "the robot has picked x up"),
+    Predicate("next_to", (("?x", "portable"), ("?y", "thing")), "x was put down next to y"),
+    Predicate("destroyed", (("?x", "thing"),), "x is gone (a box that was opened)"),
+    Predicate("lava_on_way", (("?x", "thing"),),
+              "the route the robot would walk to x, planned on the cells it has seen, "
+              "crosses lava", hidden=True, assume=False, prior=0.2),
+    Predicate("in_lava", (), "the robot walked into lava"),
+)
+
+SKILLS = (
+    Skill("go_to", (("?x", "thing"), ("?r", "room")),
+          "Go to x in room r and face it (a goal square: step onto it).",
+          pre=L("in_room(?x, ?r)", "accessible(?r)", "not destroyed(?x)"),
+          effects=L("visited(?x)"), hazards=(_lava("?x"),),
+          failure="x cannot be reached"),
+    Skill("pick_up", (("?x", "portable"), ("?r", "room")),
+          "Pick up x in room r.",
+          pre=L("in_room(?x, ?r)", "accessible(?r)", "hands_free()", "not destroyed(?x)"),
+          effects=L("picked_up(?x)", "carrying(?x)", "not hands_free()", "not in_room(?x, ?r)"),
+          hazards=(_lava("?x"),), failure="x cannot be picked up"),
+    Skill("put_next", (("?x", "portable"), ("?y", "thing"), ("?r", "room")),
+          "Put the carried x down next to y in room r.",
+          pre=L("carrying(?x)", "in_room(?y, ?r)", "accessible(?r)", "not destroyed(?y)"),
+          effects=L("next_to(?x, ?y)", "hands_free()", "not carrying(?x)", "in_room(?x, ?r)"),
+          hazards=(_lava("?x"),), failure="there is no free cell next to y"),
+    Skill("drop", (("?x", "portable"), ("?r", "room")),
+          "Drop the carried x on a free cell of room r.",
+          pre=L("carrying(?x)", "accessible(?r)"),
+          effects=L("hands_free()", "not carrying(?x)", "in_room(?x, ?r)"),
+          failure="there is no free cell to drop x on"),
+    Skill("open_door", (("?d", "door"), ("?r", "room"), ("?s", "room")),
+          "Open door d from room r into room s (a locked door does not open).",
+          pre=L("connects(?d, ?r, ?s)", "accessible(?r)", "not locked(?d)"),
+          effects=L("door_open(?d)", "accessible(?s)"), hazards=(_lava("?d"),),
+          failure="the door is locked or cannot be reached"),
+    Skill("unlock", (("?d", "door"), ("?k", "key"), ("?r", "room"), ("?s", "room")),
+          "Unlock door d with the carried key k from room r and open it into room s.",
+          pre=L("connects(?d, ?r, ?s)", "accessible(?r)", "carrying(?k)", "fits(?k, ?d)"),
+          effects=L("door_open(?d)", "not locked(?d)", "accessible(?s)"), hazards=(_lava("?d"),),
+          failure="the key does not fit or the door cannot be reached"),
+    Skill("open_box", (("?b", "box"), ("?r", "room")),
+          "Open box b in room r to take out what it holds.",
+          pre=L("in_room(?b, ?r)", "accessible(?r)", "not destroyed(?b)"),
+          effects=L("visited(?b)"),
+          hazards=(Hazard(lit("not destroyed(?b)"), L("destroyed(?b)", "not in_room(?b, ?r)"),
+                          "opening a box destroys it"), _lava("?b")),
+          failure="the box cannot be reached"),
+    Skill("check_lock", (("?d", "door"), ("?r", "room")),
+          "Walk up to door d from room r over cells seen to be safe and look at its lock "
+          "(never forces it).",
+          pre=L("in_room(?d, ?r)", "accessible(?r)"), senses=L("locked(?d)"),
+          probe_safe=True, failure="the door cannot be reached over seen cells"),
+    Skill("explore", (), "Explore: walk only over cells seen to be safe until every reachable "
+          "cell has been seen; then the routes to things are known.",
+          senses=L("lava_on_way(?x)"), probe_safe=True),
+)
+
+DOMAIN = Domain(
+    "babyai", TYPES, PREDICATES, SKILLS,
+    constants=tuple(Obj(c, "colour") for c in COLOURS),
+    doc="MiniGrid / BabyAI grid worlds: rooms, doors, keys, balls, boxes, lava",
+    conventions=Conventions(identity="colour_of", category_type="colour"),
+)
+
+#: BabyAI's own words for the skills and relations (its mission grammar, ``minigrid.envs.babyai
+#: .core.verifier``): "go to", "pick up", "put X next to Y", "open", "... and ...".
+LEXICON = Lexicon(
+    verbs={"go to": "go_to", "get to": "go_to",
+           "the and get to": "go_to", "pick up": "pick_up", "put": "put_next",
+           "open": "open_door"},
+    prepositions=("next to",),
+    nouns={"object": "thing"},
+    # MiniGrid's lava levels say "avoid the lava and get to the green goal square": staying out
+    # of lava is the domain's hazard, not a goal, so "avoid ... lava" is dropped and what is
+    # left ("the and get to") is read as go_to (verb phrases are at most four words).
+    fillers=("avoid", "lava", "square"),
+)
+register_lexicon(DOMAIN.name, LEXICON)
