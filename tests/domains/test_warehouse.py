@@ -163,3 +163,10 @@ def test_naive_defaults_fail_some_seed_at_high(task: str) -> None:
         guess = naive_completion(env.domain, frozenset(obs.true), hidden)
         differs |= any((a in guess) != (a in env.state) for a in hidden)
     assert differs
+
+
+def test_the_packaged_demonstrations_are_up_to_date() -> None:
+    """``data/demos.jsonl`` is what the generic generator makes of the domain today."""
+    from nesyro.agent.demo_gen import main as demo_gen
+
+    assert demo_gen(["--env", "warehouse", "--check"]) == 0
