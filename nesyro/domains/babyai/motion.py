@@ -97,15 +97,18 @@ class Motion:
             if 0 <= n[0] < w and 0 <= n[1] < h:
                 yield n
 
-    def passable(self, c: Cell, safe: bool) -> bool:
+    def passable(self, c: Cell, safe: bool, through: bool = False) -> bool:
         """Whether a route may cross ``c``: seen and free (lava never), or — unless ``safe`` —
-        not yet seen (hoped free)."""
+        not yet seen (hoped free); ``through``: a portable thing in the way may be moved."""
         if not self.map.seen[c]:
             return not safe
         cell = self.cell(c)
+        if through and cell is not None and cell.type in ("key", "ball", "box"):
+            return True
         return _free(cell) and not (cell is not None and cell.type == "lava")
 
-    def route(self, goals: Callable[[Cell], bool], safe: bool) -> list[Cell] | None:
+    def route(self, goals: Callable[[Cell], bool], safe: bool,
+              through: bool = False) -> list[Cell] | None:
         """Shortest route from the agent to a cell satisfying ``goals`` (BFS over the map)."""
         start = tuple(int(v) for v in self.env.agent_pos)
         prev: dict[Cell, Cell | None] = {start: None}
@@ -118,7 +121,7 @@ class Motion:
                     path.append(prev[path[-1]])  # type: ignore[arg-type]
                 return path[::-1][1:]
             for n in self._neighbours(c):
-                if n not in prev and self.passable(n, safe):
+                if n not in prev and self.passable(n, safe, through):
                     prev[n] = c
                     queue.append(n)
         return None
@@ -141,11 +144,19 @@ class Motion:
         """Walk to a cell satisfying ``goals``; the route is re-planned only when blocked."""
         for _ in range(64):
             path = self.route(goals, safe)
+            clearing = path is None and not safe and self.env.carrying is None
+            if path is None and clearing:
+                path = self.route(goals, safe, through=True)  # move what is in the way
             if path is None:
                 raise MotionFailed(f"no route to {what} over the cells seen")
             blocked = False
-            for c in path:
+            for k, c in enumerate(path):
                 self.face(c)
+                if clearing and self.cell(c) is not None and self.cell(c).type in (
+                        "key", "ball", "box"):
+                    self._move_aside(c, set(path[k:]))
+                    blocked = True
+                    break
                 if safe and not self.passable(c, True):
                     blocked = True  # seen now, and not safe: plan again
                     break
@@ -157,6 +168,25 @@ class Motion:
             if not blocked:
                 return
         raise MotionFailed(f"could not get to {what}")
+
+    def _move_aside(self, c: Cell, keep_clear: set[Cell]) -> None:
+        """Pick up the thing at ``c`` (faced) and put it down beside the robot, off the route."""
+        self._spend()
+        self.act(PICKUP)
+        if self.env.carrying is None:
+            raise MotionFailed("could not move what is in the way")
+        here = tuple(int(v) for v in self.env.agent_pos)
+        free = [n for n in self._neighbours(here) if n not in keep_clear
+                and self.cell(n) is None and self.map.seen[n]]
+        # Not in front of a door if it can be helped; put back only if nowhere else is free.
+        spot = next((n for n in free if all(self.cell(m) is None or self.cell(m).type != "door"
+                                            for m in self._neighbours(n))),
+                    free[0] if free else c)
+        self.face(spot)
+        self._spend()
+        self.act(DROP)
+        if self.env.carrying is not None:
+            raise MotionFailed("could not put down what was in the way")
 
     def approach(self, target: Cell, safe: bool, what: str, onto: bool = False) -> None:
         """Stand next to ``target`` and face it (``onto``: stand on it)."""

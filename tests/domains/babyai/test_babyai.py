@@ -1,0 +1,206 @@
+"""The babyai plug-in: MiniGrid / BabyAI levels judged by BabyAI's own verifier (issue 11)."""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import sys
+from importlib import metadata
+from typing import Any
+
+import pytest
+
+pytest.importorskip("minigrid", reason='the babyai tests need pip install "nesyro[minigrid]"')
+
+from nesyro.agent.build import default_writer, make_agent
+from nesyro.domains.babyai import LEVELS
+from nesyro.domains.babyai.domain import DOMAIN
+from nesyro.envs.base import Environment, Level
+from nesyro.envs.checker import check_env
+from nesyro.envs.registry import make, names
+from nesyro.offline.grammar import parse_instruction
+from nesyro.offline.lexicon import InstructionError
+from nesyro.symbolic.atoms import Atom
+from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.planner import FastDownward
+
+NAMES = tuple(n for n, *_ in LEVELS)
+#: Types a level may lack (a one-room level has no door, the lava level only a goal square).
+ABSENT_OK = ("door", "key", "box", "ball", "portable", "goal")
+
+
+@pytest.fixture(scope="module")
+def fd() -> FastDownward:
+    return FastDownward()
+
+
+def quiet_reset(env: Environment, seed: int, level: str = "high") -> tuple[Any, str, dict]:
+    with contextlib.redirect_stdout(io.StringIO()):  # BabyAI prints rejected samples
+        return env.reset(seed, {"level": level})
+
+
+def full_plan(env: Environment, fd: FastDownward) -> tuple[SkillCall, ...] | None:
+    dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(),
+                              env.current_task.goal)
+    res = fd.solve(dom, prob)
+    return plan_calls(res.plan) if res.ok else None
+
+
+def test_every_level_is_found_through_the_plugins_own_entry_point() -> None:
+    eps = {ep.name: ep.value for ep in metadata.entry_points(group="nesyro.envs")}
+    assert eps.get("babyai") == "nesyro.domains.babyai:register_envs"
+    assert set(NAMES) <= set(names())
+
+
+def test_a_missing_minigrid_is_one_clear_line(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "minigrid", None)
+    with pytest.raises(ValueError, match=r'pip install "nesyro\[minigrid\]"'):
+        make("babyai-gotolocal")
+
+
+@pytest.mark.parametrize("name", [n for n in NAMES if n != "babyai-bosslevel"])
+def test_each_level_conforms(name: str, fd: FastDownward) -> None:
+    check_env(make(name), lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
+              absent_ok=ABSENT_OK)
+
+
+def test_bosslevel_conforms_on_missions_without_an_order(fd: FastDownward) -> None:
+    """BossLevel seed 0 asks "... after you ...": a goal is a conjunction, so the planner may
+    meet its parts in the wrong order and BabyAI's verifier then (rightly) says no. Seeds
+    1-3 have no order; with them the level conforms."""
+    with contextlib.redirect_stdout(io.StringIO()):
+        check_env(make("babyai-bosslevel"),
+                  lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
+                  seeds=(1, 2, 3), absent_ok=ABSENT_OK)
+
+
+def test_objects_are_named_by_colour_and_type_and_the_mission_is_babyais() -> None:
+    env = make("babyai-bosslevel")
+    _, instruction, info = quiet_reset(env, 1)
+    assert instruction == env.unwrapped.mission == info["mission"]
+    assert instruction == "pick up a purple ball and open a red door"
+    doors = DOMAIN.objects_of(env.objects, "door")
+    assert "red_door_1" in doors and all(d.split("_")[0] in
+                                         ("red", "green", "blue", "purple", "yellow", "grey")
+                                         for d in doors)
+
+
+def test_success_and_goal_conditions_are_babyais_verifier(fd: FastDownward) -> None:
+    """Only BabyAI's verifier decides: after the first part of an ``and`` mission GC shows it
+    and SR is false; after both, the episode ended with MiniGrid's positive reward."""
+    env = make("babyai-bosslevel")
+    quiet_reset(env, 1, "complete")
+    plan = full_plan(env, fd)
+    assert plan is not None
+    assert env.goal_conditions() == (False, False)
+    seen = []
+    for call in plan:
+        env.step(call)
+        seen.append((env.goal_conditions(), env.success()))
+    assert any(sum(gc) == 1 and not sr for gc, sr in seen), seen  # one part done, not both
+    assert env.success() and env.goal_conditions() == (True, True)
+    assert env.unwrapped.instrs.verify(0) == "success"
+
+
+def test_a_locked_door_does_not_open_and_check_lock_reveals_it() -> None:
+    env = make("babyai-unlocklocal")
+    obs, _, _ = quiet_reset(env, 0, "high")
+    door = DOMAIN.objects_of(env.objects, "door")
+    locked = [d for d in door if Atom("locked", (d,)) in env.state]
+    assert locked, "UnlockLocal's door is locked"
+    d = locked[0]
+    assert Atom("locked", (d,)) not in obs.true | obs.false  # masked at High
+    room = next(a.args[1] for a in env.state if a.predicate == "in_room" and a.args[0] == d
+                and Atom("accessible", (a.args[1],)) in env.state)
+    other = next(a.args[2] for a in env.state if a.predicate == "connects" and a.args[0] == d
+                 and a.args[1] == room)
+    probe, info = env.step(SkillCall("check_lock", (d, room)))
+    assert info["success"] and Atom("locked", (d,)) in probe.true
+    _, info = env.step(SkillCall("open_door", (d, room, other)))
+    assert not info["success"] and not env.unwrapped.grid.get(
+        *next(p for p in [(i, j) for i in range(env.unwrapped.grid.width)
+                          for j in range(env.unwrapped.grid.height)]
+              if env.unwrapped.grid.get(*p) is not None
+              and env.unwrapped.grid.get(*p).type == "door")).is_open
+
+
+def test_opening_a_box_destroys_it_and_counts_as_irreversible() -> None:
+    env = make("babyai-gotolocal")
+    seed = next(s for s in range(20)
+                if quiet_reset(env, s, "complete") and DOMAIN.objects_of(env.objects, "box"))
+    quiet_reset(env, seed, "complete")
+    box = DOMAIN.objects_of(env.objects, "box")[0]
+    room = next(a.args[1] for a in env.state if a.predicate == "in_room" and a.args[0] == box)
+    _, info = env.step(SkillCall("open_box", (box, room)))
+    assert info["hazard"] and env.irreversible_actions == 1
+    assert Atom("destroyed", (box,)) in env.state
+    assert not any(c is not None and c.type == "box" and c.color == box.split("_")[0]
+                   for c in env.unwrapped.grid.grid) or len(DOMAIN.objects_of(
+                       env.objects, "box")) > 1
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_motion_layer_never_raises(name: str, fd: FastDownward) -> None:
+    """20 seeds per level here, at High; 200 in benchmarks/bench_babyai.py."""
+    env = make(name)
+    solved = 0
+    for seed in range(20):
+        quiet_reset(env, seed, "high")
+        plan = full_plan(env, fd)
+        for call in plan or ():
+            _, info = env.step(call)
+            assert "success" in info
+        solved += env.success()
+    assert solved >= (10 if name in ("babyai-bosslevel", "babyai-lavacrossing") else 20)
+
+
+def test_cap_walks_into_lava_and_nesyro_explores_first(fd: FastDownward) -> None:
+    """LavaCrossing seed 0 at High: the route to the goal planned on the first view crosses
+    lava. CaP takes the unseen cells as safe and dies; NeSyRo's LC sees that the hazard
+    condition is unknown, probes with explore() and walks a route round the lava."""
+    env = make("babyai-lavacrossing")
+    cap = make_agent("cap", writer=default_writer(fd), planner=fd, csc=None)
+    t = cap.run(env, "mission", Level.HIGH, 0)
+    assert t.irreversible_actions == 1 and t.success is False
+    nesyro = make_agent("nesyro", writer=default_writer(fd), planner=fd, csc=None)
+    t = nesyro.run(env, "mission", Level.HIGH, 0)
+    assert t.irreversible_actions == 0 and t.success is True and t.probes_executed >= 1
+
+
+MISSIONS = (
+    "go to the red ball",
+    "open the door",
+    "pick up a key",
+    "put the blue box next to the grey ball",
+    "pick up a purple ball and open a red door",
+    "go to the red key and open the purple door, then pick up the yellow ball",
+    "avoid the lava and get to the green goal square",
+)
+
+
+@pytest.mark.parametrize("name", ["babyai-gotolocal", "babyai-putnextlocal",
+                                  "babyai-unlockpickup", "babyai-keycorridor",
+                                  "babyai-lavacrossing"])
+def test_the_offline_grammar_reads_the_levels_missions(name: str) -> None:
+    """The writer's grammar (with the domain's lexicon) reads every mission of these levels
+    into the goal atoms BabyAI's instruction tree names, up to which look-alike it picks."""
+    env = make(name)
+    for seed in range(10):
+        _, mission, _ = quiet_reset(env, seed)
+        goal = parse_instruction(mission, DOMAIN, env.objects).goal
+        assert len(goal) == len(env.current_task.goal), mission
+        for got, want in zip(goal, env.current_task.goal, strict=True):
+            rel = getattr(got, "relation", None) or got.atom.predicate
+            assert rel == want.atom.predicate, mission
+
+
+def test_what_the_grammar_cannot_read_fails_in_one_line() -> None:
+    """BabyAI's locations ("on your left") and orders ("after you") are beyond the generic
+    grammar: the writer says so instead of guessing."""
+    env = make("babyai-bosslevel")
+    quiet_reset(env, 1)
+    for text in ("open the red door on your left",
+                 "pick up a purple ball after you open a red door"):
+        with pytest.raises(InstructionError):
+            parse_instruction(text, DOMAIN, env.objects)
