@@ -28,6 +28,7 @@ import copy
 import random
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from pathlib import Path
 from typing import Any
 
 from nesyro.domains.babyai.domain import DOMAIN
@@ -39,7 +40,7 @@ from nesyro.domains.babyai.motion import (
     Motion,
     MotionFailed,
 )
-from nesyro.envs.base import EssentialObs, Level, Task
+from nesyro.envs.base import EssentialObs, Level, Recording, Task
 from nesyro.envs.symbolic_env import InvalidCall, hidden_count
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Observation
@@ -135,7 +136,7 @@ class BabyAIEnv:
         self._visible = frozenset(p.name for p in DOMAIN.predicates if not p.hidden)
         self.primitive_steps = 0
         self.map: Map | None = None
-        self.on_frame: Any = None  # set by a recorder: called with the RGB frame after actions
+        self._recorder: Any = None  # a render.Recorder while filming
 
     # -- protocol ----------------------------------------------------------------------------
     def tasks(self) -> tuple[Task, ...]:
@@ -166,6 +167,9 @@ class BabyAIEnv:
         self._name_objects(u)
         self.map = Map(u.grid.width, u.grid.height, complete=level is Level.COMPLETE)
         self.map.look(u)
+        if self._recorder is not None:
+            self._recorder.caption = str(u.mission)
+            self._recorder.capture(u)
         self._lava = any(
             (c := u.grid.get(i, j)) is not None and c.type == "lava"
             for i in range(u.grid.width) for j in range(u.grid.height)
@@ -213,7 +217,7 @@ class BabyAIEnv:
         if self._over:
             msg = f"{ground} failed: the episode is over"
             obs = self._observation(frozenset(), frozenset(), msg, call, False)
-            return obs, {"success": False, "hazard": None, "primitive_steps": 0}
+            return obs, {"success": False, "hazard": None, "primitive_steps": 0, "still": None}
         out = DOMAIN.apply(before, ground)
         hazard = out.hazard
         success = out.success
@@ -221,6 +225,8 @@ class BabyAIEnv:
         if out.failed:
             pass  # the skill's own check refuses it before moving (a locked door, no key…)
         else:
+            if self._recorder is not None:
+                self._recorder.caption = str(ground)
             try:
                 self._run(call, self._gym.unwrapped)
                 self._state = out.state
@@ -240,7 +246,9 @@ class BabyAIEnv:
         hidden_learnt = {a for a in learnt if a.predicate not in self._visible}
         true = frozenset(a for a in hidden_learnt if a in self._state)
         obs = self._observation(true, frozenset(hidden_learnt) - true, message, call, success)
+        still = None if self._recorder is None else self._recorder.still(self._gym.unwrapped)
         return obs, {
+            "still": None if still is None else str(still),
             "success": success,
             "hazard": hazard,
             "documented": True if hazard else None,
@@ -294,6 +302,21 @@ class BabyAIEnv:
     def full_knowledge(self) -> Belief:
         return Belief.complete(self._state, DOMAIN.predicate_names)
 
+    # -- filming (a Recordable: wrap the env in nesyro.envs.base.RecordEpisodes) ------------
+    def start_recording(self, frames_dir: str | Path | None = None,
+                        video: str | Path | None = None) -> None:
+        """Film from now on: a captioned frame per primitive action, a still per skill."""
+        from nesyro.domains.babyai.render import Recorder
+
+        self._recorder = Recorder(None if frames_dir is None else Path(frames_dir),
+                                  None if video is None else Path(video))
+
+    def stop_recording(self) -> Recording:
+        if self._recorder is None:
+            return Recording(0, None, None, None, ())
+        rec, self._recorder = self._recorder, None
+        return rec.close()
+
     # -- the episode -------------------------------------------------------------------------
     def _act(self, action: int) -> None:
         _, reward, terminated, truncated, _ = self._gym.step(action)
@@ -301,8 +324,8 @@ class BabyAIEnv:
         u = self._gym.unwrapped
         assert self.map is not None
         self.map.look(u)
-        if self.on_frame is not None:
-            self.on_frame(self)
+        if self._recorder is not None:
+            self._recorder.capture(u)
         if terminated or truncated:
             self._over, self._reward = True, float(reward)
             raise EpisodeOver("the episode ended")

@@ -105,6 +105,8 @@ class Motion:
         cell = self.cell(c)
         if through and cell is not None and cell.type in ("key", "ball", "box"):
             return True
+        if safe and cell is not None and cell.type == "goal":
+            return False  # stepping onto a goal square ends the episode: no probe may
         return _free(cell) and not (cell is not None and cell.type == "lava")
 
     def route(self, goals: Callable[[Cell], bool], safe: bool,

@@ -6,6 +6,7 @@ import contextlib
 import io
 import sys
 from importlib import metadata
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -204,3 +205,22 @@ def test_what_the_grammar_cannot_read_fails_in_one_line() -> None:
                  "pick up a purple ball after you open a red door"):
         with pytest.raises(InstructionError):
             parse_instruction(text, DOMAIN, env.objects)
+
+
+def test_an_episode_is_filmed_with_the_skill_captioned(tmp_path: Path) -> None:
+    """RecordEpisodes films a babyai env: MiniGrid's RGB frames, a still per skill."""
+    image = pytest.importorskip("PIL.Image", reason="filming needs Pillow")
+
+    from nesyro.envs.base import RecordEpisodes
+
+    env = RecordEpisodes(make("babyai-lavacrossing"), frames_dir=tmp_path / "frames",
+                         video=tmp_path / "run.mp4")
+    env.reset(0, {"level": "high"})
+    stills = [env.step(c)[1]["still"] for c in (SkillCall("explore", ()),
+                                                 SkillCall("go_to", ("green_goal", "room_0_0")))]
+    rec = env.close()
+    assert env.success() and rec.frames > 2 and all(stills) and len(rec.stills) == 2
+    assert rec.video is not None and rec.video.exists()
+    assert len(list((tmp_path / "frames").glob("*.png"))) == rec.frames
+    frame = image.open(stills[1])
+    assert frame.height > frame.width  # the caption strip below the square grid
