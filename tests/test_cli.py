@@ -27,7 +27,9 @@ def test_envs_lists_tasks_by_type_and_levels() -> None:
         if env["description"].startswith("unavailable"):
             continue  # an optional extra is not installed
         types = [t["type"] for t in env["tasks"]]
-        assert len(types) == 8 and all(types.count(t) == 2 for t in set(types))
+        assert types, f"{env['env']} lists no task"
+        if env["env"] in ("tabletop", "realworld"):  # the paper's scenes: 4 types × 2 tasks
+            assert len(types) == 8 and all(types.count(t) == 2 for t in set(types))
     text = run("envs")
     assert text.returncode == 0 and "Long-Horizon" in text.stdout
 
