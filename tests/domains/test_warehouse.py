@@ -170,3 +170,17 @@ def test_the_packaged_demonstrations_are_up_to_date() -> None:
     from nesyro.agent.demo_gen import main as demo_gen
 
     assert demo_gen(["--env", "warehouse", "--check"]) == 0
+
+
+def test_it_round_trips_through_pddl_and_toml(tmp_path: Path) -> None:
+    """A domain nesyro was not written for survives PDDL + annotations out and back in."""
+    import dataclasses
+
+    from nesyro.domains import from_pddl, to_annotations, to_pddl
+
+    dom = spec("warehouse").domain
+    (tmp_path / "warehouse.pddl").write_text(to_pddl(dom))
+    (tmp_path / "warehouse.toml").write_text(to_annotations(dom))
+    back = from_pddl(tmp_path / "warehouse.pddl", tmp_path / "warehouse.toml")
+    assert dataclasses.replace(back, constants=dom.constants) == dom
+    assert set(back.constants) == set(dom.constants)
