@@ -184,3 +184,31 @@ def test_it_round_trips_through_pddl_and_toml(tmp_path: Path) -> None:
     back = from_pddl(tmp_path / "warehouse.pddl", tmp_path / "warehouse.toml")
     assert dataclasses.replace(back, constants=dom.constants) == dom
     assert set(back.constants) == set(dom.constants)
+
+
+def test_without_its_entry_point_line_nesyro_envs_does_not_list_it(tmp_path: Path) -> None:
+    """nesyro's metadata as it would be installed without the warehouse line (shadowing the
+    real one on sys.path): ``nesyro envs`` lists the household scenes and not the warehouse."""
+    import os
+    import subprocess
+    import sys
+
+    real = metadata.distribution("nesyro")
+    info = tmp_path / "nesyro-0.1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(real.read_text("METADATA") or real.read_text("PKG-INFO") or "")
+    lines = (real.read_text("entry_points.txt") or "").splitlines()
+    assert any(line.startswith("warehouse =") for line in lines)
+    (info / "entry_points.txt").write_text(
+        "\n".join(line for line in lines if not line.startswith("warehouse =")) + "\n"
+    )
+    code = (
+        "import sys, json; sys.path.insert(0, sys.argv[1]); "
+        "from nesyro.envs.registry import names; print(json.dumps(names()))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True,
+        cwd=tmp_path, env={**os.environ, "PYTHONPATH": ""}, check=True,
+    )
+    listed = json.loads(out.stdout)
+    assert "tabletop" in listed and "warehouse" not in listed, out.stderr
