@@ -88,9 +88,10 @@ SKILLS = (
           effects=L("hands_free()", "not carrying(?x)", "in_room(?x, ?r)"),
           failure="there is no free cell to drop x on"),
     Skill("open_door", (("?d", "door"), ("?r", "room"), ("?s", "room")),
-          "Open door d from room r into room s (a locked door does not open).",
+          "Open door d from room r into room s (a locked door does not open; an open door "
+          "can be closed again, so a probe may open one to look beyond it).",
           pre=L("connects(?d, ?r, ?s)", "accessible(?r)", "not locked(?d)"),
-          effects=L("door_open(?d)", "accessible(?s)"), hazards=(_lava("?d"),),
+          effects=L("door_open(?d)", "accessible(?s)"), probe_safe=True,
           failure="the door is locked or cannot be reached"),
     Skill("unlock", (("?d", "door"), ("?k", "key"), ("?r", "room"), ("?s", "room")),
           "Unlock door d with the carried key k from room r and open it into room s.",

@@ -24,6 +24,7 @@ stands is left to the motion layer to find.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import random
 from collections.abc import Mapping
@@ -430,14 +431,10 @@ class BabyAIEnv:
                 ended.append(c is not None and c.type == "lava")
                 raise EpisodeOver("ended")
 
+        here = Motion(self._gym.unwrapped, world_map, act).position(self._by_name[name])
         motion = Motion(twin, world_map, act)
-        obj = twin.grid.get(*Motion(self._gym.unwrapped, world_map, act).position(
-            self._by_name[name]))
-        try:
-            pos = motion.position(obj)
-            motion.approach(pos, False, name, onto=obj.type == "goal")
-        except (EpisodeOver, MotionFailed):
-            pass
+        with contextlib.suppress(EpisodeOver, MotionFailed):
+            motion.approach(here, False, name, onto=twin.grid.get(*here).type == "goal")
         return bool(ended and ended[0])
 
     def _run(self, call: SkillCall, u: Any) -> None:
@@ -451,7 +448,7 @@ class BabyAIEnv:
             return
         target = args[0]
         name = call.args[0]
-        safe = skill == "check_lock"
+        safe = False
         if skill in ("drop", "put_next"):
             room = call.args[-1]
             if skill == "drop":
@@ -465,14 +462,16 @@ class BabyAIEnv:
                 )
             return
         pos = motion.position(target)
-        if skill == "check_lock":
+        if skill in ("check_lock", "open_door"):  # probe-safe: over seen floor only
             try:
                 motion.approach(pos, True, name)
             except MotionFailed:
                 motion.explore()
                 motion.approach(pos, True, name)
-            return
-        motion.approach(pos, safe, name, onto=target.type == "goal")
+            if skill == "check_lock":
+                return
+        else:
+            motion.approach(pos, safe, name, onto=target.type == "goal")
         if skill == "pick_up":
             motion.act(PICKUP)
             if u.carrying is not target:

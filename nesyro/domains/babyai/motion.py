@@ -146,7 +146,7 @@ class Motion:
         """Walk to a cell satisfying ``goals``; the route is re-planned only when blocked."""
         for _ in range(64):
             path = self.route(goals, safe)
-            clearing = path is None and not safe and self.env.carrying is None
+            clearing = path is None and self.env.carrying is None
             if path is None and clearing:
                 path = self.route(goals, safe, through=True)  # move what is in the way
             if path is None:
