@@ -141,9 +141,14 @@ def test_opening_a_box_destroys_it_and_counts_as_irreversible() -> None:
                        env.objects, "box")) > 1
 
 
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", [
+    n if n != "babyai-bosslevel" else pytest.param(n, marks=pytest.mark.slow) for n in NAMES
+])
 def test_the_motion_layer_never_raises(name: str, fd: FastDownward) -> None:
-    """20 seeds per level here, at High; 200 in benchmarks/bench_babyai.py."""
+    """20 seeds per level here, at High (a raise fails the test); 200 in
+    benchmarks/bench_babyai.py. Full-knowledge plans succeed on every simple level; on the
+    lava level a plan exists only where the first view's route is safe, and BossLevel's
+    ordered missions may be met out of order."""
     env = make(name)
     solved = 0
     for seed in range(20):
