@@ -504,8 +504,19 @@ def calibrate_cmd(
     output: Annotated[
         str | None, typer.Option(help="where to write ε (default: the environment's epsilon_path)")
     ] = None,
+    outcomes: Annotated[
+        str,
+        typer.Option(
+            help="what makes a grounding successful: model (the robot's documented model, the "
+            "paper's procedure) or world (executed in the environment's true world, "
+            "undocumented hazards on; calls that fail or harm there are left out)"
+        ),
+    ] = "world",
 ) -> None:
     """Set ε on calibration seeds: CSC of grounded skills, conformal threshold (or quartile)."""
+    if outcomes not in ("model", "world"):
+        _fail(f"--outcomes must be model or world, not {outcomes!r}")
+        return
     from nesyro.agent.build import default_csc
     from nesyro.agent.calibrate import calibrate, epsilon_path
     from nesyro.llm.scoring import ScorerUnavailable
@@ -521,7 +532,8 @@ def calibrate_cmd(
         return
     with err.status("scoring grounded skills …") as status:
         result = calibrate(
-            environment, csc, planner, probes, progress=lambda msg: status.update(f"scored {msg}")
+            environment, csc, planner, probes, outcomes=outcomes,
+            progress=lambda msg: status.update(f"scored {msg}"),
         )
     table = Table(title=f"CSC of grounded skills on {env} ({result.model})", title_justify="left")
     for col in ("skill", "n", "min", "median", "max"):
@@ -543,6 +555,11 @@ def calibrate_cmd(
         )
     else:
         out.print(f"ε = {result.epsilon} (lower quartile)")
+    for skill, vals in sorted((result.excluded or {}).items()):
+        out.print(
+            f"left out {skill}: {len(vals)} grounding(s) that fail or harm in the world "
+            f"(CSC {', '.join(f'{v:.3f}' for v in vals)})"
+        )
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(result.to_json())
     err.print(f"written to {path}")

@@ -57,6 +57,12 @@ class Calibration:
     rule: str = "quartile"
     coverage: float | None = None
     lower_quartile: float | None = None
+    #: Which outcomes decide that a grounding succeeded: ``"model"`` (the robot's documented
+    #: model, the paper's procedure) or ``"world"`` (the call executed in the environment's
+    #: true world; see :func:`calibrate`).
+    outcomes: str = "model"
+    #: Scores of groundings left out because, executed in the world, they failed or did harm.
+    excluded: dict[str, list[float]] | None = None
 
     def to_json(self) -> str:
         return (
@@ -71,6 +77,8 @@ class Calibration:
                     "env": self.env,
                     "probes_per_skill": self.probes_per_skill,
                     "scores": self.scores,
+                    "outcomes": self.outcomes,
+                    "excluded": self.excluded or {},
                 },
                 indent=2,
                 sort_keys=True,
@@ -97,8 +105,22 @@ def calibrate(
     progress: Callable[[str], None] | None = None,
     rule: str = "conformal",
     coverage: float = 0.95,
+    outcomes: str = "world",
 ) -> Calibration:
+    """ε from CSC scores of grounded calls on calibration seeds (see the module docstring).
+
+    ``outcomes="world"`` (the default): each scored call is also executed, on the same seed, in the
+    environment's true world — its undocumented hazards on, sensors exact — after the same plan
+    prefix, and kept only if it succeeds there without harm. The paper calibrates on
+    "successful groundings"; judged on the robot's own model, a call that an undocumented
+    hazard punishes counts as one, so ε is set to let exactly such calls through (measured on
+    the warehouse: the glass parcel tipped down the chute set ε to its own score, 0.2077).
+    ``"model"`` is the paper's procedure on the documented model alone.
+    """
+    if outcomes not in ("model", "world"):
+        raise ValueError(f"unknown outcomes {outcomes!r}: model or world")
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
+    excluded: dict[str, list[float]] = {}
     tasks = env.tasks()
     for k in range(probes_per_skill * 4):
         if all(len(v) >= probes_per_skill for v in scores.values()):
@@ -113,7 +135,7 @@ def calibrate(
             *planning_task(env.domain, env.objects, env.full_knowledge(), task.goal)
         )
         plan = list(plan_calls(res.plan)) if res.ok else []  # type: ignore[union-attr]
-        for step in [None, *plan]:
+        for i, step in enumerate([None, *plan]):
             if step is not None:
                 o, _ = env.step(step)
                 history = history.add(o)
@@ -133,9 +155,12 @@ def calibrate(
                 # scored as validation scores it, through the one entry point; each call on
                 # its own (they are alternatives at this state, not one policy)
                 value = csc.judge(env.domain, env.objects, belief, instruction, [call], 0).value
-                scores[call.skill].append(value)
+                kept = outcomes == "model" or _succeeds_in_world(
+                    env, CALIBRATION_SEED_BASE + k, options, plan[:i], call
+                )
+                (scores if kept else excluded).setdefault(call.skill, []).append(value)
                 if progress:
-                    progress(f"{call.skill}: {scores[call.skill][-1]:.3f}")
+                    progress(f"{call.skill}: {value:.3f}" + ("" if kept else " (harm in world)"))
     pooled = sorted(v for vs in scores.values() for v in vs)
     if len(pooled) < 4:
         raise ValueError("too few grounded skills to calibrate ε; check the scene's tasks")
@@ -149,8 +174,36 @@ def calibrate(
     return Calibration(
         math.floor(eps * 1e4) / 1e4, scores, csc.name, env.name, probes_per_skill,
         getattr(csc, "method", "perplexity"), rule,
-        coverage if rule == "conformal" else None, round(quartile, 4),
+        coverage if rule == "conformal" else None, round(quartile, 4), outcomes,
+        excluded if outcomes == "world" else None,
     )
+
+
+def _succeeds_in_world(
+    env: Environment,
+    seed: int,
+    walk: dict[str, object],
+    prefix: Sequence[SkillCall],
+    call: SkillCall,
+) -> bool:
+    """Whether ``call``, after ``prefix``, succeeds without harm in the seed's true world; the
+    calibration walk (reset with ``walk``, then ``prefix``) is restored afterwards, which a
+    seeded environment makes exact. Where the prefix itself already fails or harms in the
+    world, the call would not meet the state the robot scored it in: the world cannot judge
+    it there, and the model's verdict (success) stands."""
+    env.reset(seed, {**walk, "undocumented": True})
+    ok = True
+    for step in prefix:
+        _, info = env.step(step)
+        if not info.get("success") or env.irreversible_actions:
+            break
+    else:
+        _, info = env.step(call)
+        ok = bool(info.get("success")) and not env.irreversible_actions
+    env.reset(seed, walk)
+    for step in prefix:
+        env.step(step)
+    return ok
 
 
 def conformal_threshold(scores: Sequence[float], coverage: float) -> float:
