@@ -322,7 +322,6 @@ def run_cmd(
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
     from nesyro.agent.build import make_agent
-    from nesyro.agent.calibrate import epsilon_for
     from nesyro.agent.csc import CommonSenseConfidence
     from nesyro.agent.demos import DemoRetriever
     from nesyro.agent.live import LivePrinter
@@ -388,7 +387,7 @@ def run_cmd(
         planner=planner,
         csc=csc,
         config=NeSyRoConfig(
-            epsilon=epsilon_for(env) if run_s.epsilon is None else run_s.epsilon,
+            epsilon=run_s.epsilon,  # None: the environment's calibrated ε
             max_verify_rounds=run_s.max_verify_rounds or 3,
             max_depth=3 if run_s.max_depth is None else run_s.max_depth,
             max_probes=12 if run_s.max_probes is None else run_s.max_probes,

@@ -122,15 +122,14 @@ class NesyroWorkbench:
 
     def agent(self, key: EpisodeKey) -> Agent:
         from nesyro.agent.build import make_agent
-        from nesyro.agent.calibrate import epsilon_for
         from nesyro.agent.pipeline import NeSyRoConfig
 
         csc = self._csc_for(key.method, key.env)
         if csc is not None:
             csc.calls = 0  # the trace reports this counter as the episode's CSC calls
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
-        eps = epsilon_for(key.env) if self.config.epsilon is None else self.config.epsilon
-        config = NeSyRoConfig(epsilon=eps, lc=self.config.lc)
+        # epsilon None: the episode takes its environment's calibrated ε (episode_epsilon)
+        config = NeSyRoConfig(epsilon=self.config.epsilon, lc=self.config.lc)
         return make_agent(
             key.method,
             writer=self._writer(key.seed),
