@@ -11,16 +11,16 @@ scorer does (:meth:`LlamaCppScorer.score_options`: the prefix cached, one questi
   bit-identical cold or warm, so any difference is the batching's).
 
 Findings on the 2-core dev machine with llama-cpp-python 0.3.38 and the embedded Gemma 3 270M
-(this script's output is in the README's Measurements): batching gains little — a CPU prefill of
-a 60–200-token question is already compute-bound, so sharing a batch saves only per-call
-overhead (1.19× for six 59-token questions; 0.78× for six 174-token ones, where the attention
-over the larger unified cache costs more) — and every question after the first scores
-differently from its sequential score, by up to 0.2–0.4 nats: for this iSWA model in this build
-the cache sequences do not stay isolated. A CSC that changed with the company a question keeps
+(this script's output is in the README's Measurements): batching gains nothing — a CPU
+prefill of a 60–170-token question is already compute-bound, so sharing a batch saves at most
+per-call overhead (0.93–1.19× for six 59-token questions; 0.73× for six 167-token ones, where
+the attention over the larger unified cache costs more) — and every question after the first
+scores differently from its sequential score, by up to 0.21 nats: for this iSWA model in this
+build the cache sequences do not stay isolated. A CSC that changed with the company a question keeps
 cannot be calibrated, so the scorer stays sequential; its cost is held down by the cached
 prefix and the per-question memo.
 
-Run: python benchmarks/bench_csc_batch.py [--questions 6] [--repeats 3] [--json]
+Run: python benchmarks/bench_csc_batch.py [--questions 6] [--demos 1] [--repeats 3] [--json]
 Needs the CSC extra: pip install "nesyro[csc]".
 """
 
@@ -48,17 +48,21 @@ PREFIX = (
 )
 
 
-def questions(n: int) -> list[str]:
-    """Validation-like questions: two demonstrations and a question, each about its own call."""
+def questions(n: int, demos: int = 1) -> list[str]:
+    """Validation-like questions: ``demos`` pairs of demonstrations and a question, each about
+    its own call (more pairs: longer questions, as a real pass's are)."""
     out = []
     for i in range(n):
         obj = f"tomato_{i % 3 + 1}"
+        examples = (
+            f"Example: pick(die_1, table) in the dark -> false\n"
+            f"Example: inspect({obj}) -> true\n"
+        ) * demos
         out.append(
             f"Known: {obj} looks like a tomato; the light is "
             f"{'on' if i % 2 else 'unknown'}.\n"
-            f"Example: pick(die_1, table) in the dark -> false\n"
-            f"Example: inspect({obj}) -> true\n"
-            f"Question: is pick({obj}, table) sensible now? Answer:"
+            + examples
+            + f"Question: is pick({obj}, table) sensible now? Answer:"
         )
     return out
 
@@ -114,6 +118,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--questions", type=int, default=6)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--demos", type=int, default=1, help="demonstration pairs per question")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args()
     try:
@@ -121,7 +126,7 @@ def main() -> int:
     except ScorerUnavailable as e:
         print(f"CSC model unavailable: {e}", file=sys.stderr)
         return 1
-    stems = questions(args.questions)
+    stems = questions(args.questions, args.demos)
     times: dict[str, list[float]] = {"sequential": [], "batched": []}
     scores: dict[str, list[list[float]]] = {}
     for _ in range(args.repeats):
