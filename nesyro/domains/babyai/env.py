@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from nesyro.domains.babyai.domain import DOMAIN
+from nesyro.domains.babyai.mission import count_parts, leaf_goals, parts
 from nesyro.domains.babyai.motion import (
     PICKUP,
     TOGGLE,
@@ -285,8 +286,8 @@ class BabyAIEnv:
         u = self._gym.unwrapped
         instrs = getattr(u, "instrs", None)
         if instrs is None or self.success():
-            return (self.success(),) * max(1, _count_parts(instrs))
-        return tuple(_parts(instrs))
+            return (self.success(),) * max(1, count_parts(instrs))
+        return tuple(parts(instrs))
 
     def success(self) -> bool:
         """BabyAI's verifier (MiniGrid's reward): the episode ended with a positive reward."""
@@ -499,7 +500,7 @@ class BabyAIEnv:
             goals = DOMAIN.objects_of(self._objects, "goal")
             return tuple(GLit(Atom("visited", (g,))) for g in goals[:1])
         names = {id(c): n for n, c in self._by_name.items()}
-        return tuple(_leaf_goals(instrs, names))
+        return tuple(leaf_goals(instrs, names))
 
     # -- observations ----------------------------------------------------------------------
     def _initial_observation(self) -> Observation:
@@ -516,46 +517,3 @@ class BabyAIEnv:
         visible = frozenset(a for a in self._state if a.predicate in self._visible)
         return Observation(visible | true, false, self._visible, message,
                            None if call is None else str(call), success)
-
-
-def _leaf_goals(instr: Any, names: Mapping[int, str]) -> list[GoalItem]:
-    kind = type(instr).__name__
-    if hasattr(instr, "instr_a"):
-        return _leaf_goals(instr.instr_a, names) + _leaf_goals(instr.instr_b, names)
-
-    def first(desc: Any) -> str:
-        for obj in desc.obj_set:
-            if id(obj) in names:
-                return names[id(obj)]
-        raise DomainError(f"BabyAI's description {desc} matches no named object")
-
-    if kind == "GoToInstr":
-        return [GLit(Atom("visited", (first(instr.desc),)))]
-    if kind == "OpenInstr":
-        return [GLit(Atom("door_open", (first(instr.desc),)))]
-    if kind == "PickupInstr":
-        return [GLit(Atom("picked_up", (first(instr.desc),)))]
-    if kind == "PutNextInstr":
-        return [GLit(Atom("next_to", (first(instr.desc_move), first(instr.desc_fixed))))]
-    raise DomainError(f"BabyAI instruction {kind} has no goal here")
-
-
-def _count_parts(instr: Any) -> int:
-    if instr is None:
-        return 1
-    if hasattr(instr, "instr_a"):
-        return _count_parts(instr.instr_a) + _count_parts(instr.instr_b)
-    return 1
-
-
-def _parts(instr: Any) -> list[bool]:
-    """Leaf completion as BabyAI's sequence verifiers store it (``a_done`` / ``b_done``)."""
-    if not hasattr(instr, "instr_a"):
-        return [False]
-    out: list[bool] = []
-    for child, done in ((instr.instr_a, instr.a_done), (instr.instr_b, instr.b_done)):
-        if hasattr(child, "instr_a"):
-            out += _parts(child) if done != "success" else [True] * _count_parts(child)
-        else:
-            out.append(done == "success")
-    return out
