@@ -19,7 +19,7 @@ from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make, names, spec
 from nesyro.offline.profiles import FAULTS_HELP
 from nesyro.symbolic.belief import Belief
-from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward, PlannerUnavailable
 from nesyro.symbolic.render import view
 
@@ -91,11 +91,17 @@ def episode_data(env_name: str, task: str, level: str, seed: int, timeout: float
     obs, instruction, info = env.reset(seed, {"task": task, "level": Level.parse(level)})
     belief = Belief().update(obs)
     planner = FastDownward.optimal(timeout_s=timeout)
-    dom, prob = planning_task(
-        world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
+    results: list[Any] = []  # one planner result per stage of the goal
+
+    def solve(domain_text: str, problem_text: str) -> Any:
+        results.append(r := planner.solve(domain_text, problem_text))
+        return r.plan if r.ok else None
+
+    calls = plan_goal(
+        solve, world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
     )
-    result = planner.solve(dom, prob)
-    plan = [str(c) for c in plan_calls(result.plan)] if result.ok else None  # type: ignore[union-attr]
+    plan = None if calls is None else [str(c) for c in calls]
+    result = results[-1]
     return {
         "env": env_name,
         "task": info["task"],
@@ -111,7 +117,8 @@ def episode_data(env_name: str, task: str, level: str, seed: int, timeout: float
         "hidden": info["hidden"],
         "hidden_truth": info["hidden_truth"],
         "optimal_plan": plan,
-        "planner": {"result": result.describe(), "seconds": round(result.seconds, 4)},
+        "planner": {"result": result.describe(),
+                    "seconds": round(sum(r.seconds for r in results), 4)},
     }
 
 
@@ -584,6 +591,7 @@ def export_pddl_cmd(
     from nesyro.envs.base import Level
     from nesyro.envs.registry import make
     from nesyro.symbolic.belief import Belief
+    from nesyro.symbolic.goals import stages
     from nesyro.symbolic.pddl import planning_task
 
     try:
@@ -592,11 +600,15 @@ def export_pddl_cmd(
                  "annotations.toml": to_annotations(environment.domain)}
         if task is not None:
             obs, _, info = environment.reset(seed, {"task": task, "level": Level.parse(level)})
-            # K0-compiled over knowledge (p, not_p, kw_p): unknown atoms stay unknown
-            files["knowledge-domain.pddl"], files["problem.pddl"] = planning_task(
-                environment.domain, environment.objects, Belief().update(obs),
-                environment.current_task.goal, name=f"{info['task']}-{info['level']}-{seed}",
-            )
+            # K0-compiled over knowledge (p, not_p, kw_p): unknown atoms stay unknown. An
+            # ordered goal is one problem per stage, each from the first observation.
+            parts = stages(environment.current_task.goal) or ((),)
+            for k, stage in enumerate(parts, 1):
+                problem = "problem.pddl" if len(parts) == 1 else f"problem-stage{k}.pddl"
+                files["knowledge-domain.pddl"], files[problem] = planning_task(
+                    environment.domain, environment.objects, Belief().update(obs),
+                    stage, name=f"{info['task']}-{info['level']}-{seed}",
+                )
         directory = Path(output or f"{env}-pddl")
         directory.mkdir(parents=True, exist_ok=True)
         for name, text in files.items():

@@ -36,7 +36,7 @@ from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import spec
 from nesyro.symbolic.belief import Belief, History
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward
 
 #: ε where an environment has no calibration file (an uncalibrated guess).
@@ -131,10 +131,11 @@ def calibrate(
                    "sensing_noise": False}
         obs, instruction, _ = env.reset(CALIBRATION_SEED_BASE + k, options)
         history = History().add(obs)
-        res = planner.solve(
-            *planning_task(env.domain, env.objects, env.full_knowledge(), task.goal)
-        )
-        plan = list(plan_calls(res.plan)) if res.ok else []  # type: ignore[union-attr]
+        # the episode's own goal (a plug-in such as BabyAI sets it per seed at reset)
+        plan = list(plan_goal(
+            lambda d, p: r.plan if (r := planner.solve(d, p)).ok else None,  # type: ignore[union-attr]
+            env.domain, env.objects, env.full_knowledge(), env.current_task.goal,
+        ) or ())
         for i, step in enumerate([None, *plan]):
             if step is not None:
                 o, _ = env.step(step)

@@ -12,7 +12,7 @@ from nesyro.envs.base import Environment, Level
 from nesyro.symbolic.belief import Belief, Observation, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
-from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.pddl import plan_goal
 
 
 class EnvCheckError(AssertionError):
@@ -102,13 +102,12 @@ def _check_reachable(env: Environment, task: str, seeds: Sequence[int], solve: S
     for seed in seeds:
         where = f"{env.name} task {task!r} seed {seed}"
         _reset(env, task, Level.COMPLETE, seed)
-        dom, prob = planning_task(
-            world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
+        plan = plan_goal(
+            solve, world_domain(env), env.objects, env.full_knowledge(), env.current_task.goal
         )
-        plan = solve(dom, prob)
         if plan is None:
             raise EnvCheckError(f"{where}: the goal is not reachable under full knowledge")
-        for call in plan_calls(plan):
+        for call in plan:
             _, info = env.step(call)
             if not info.get("success"):
                 raise EnvCheckError(f"{where}: planned step {call} failed in the environment")

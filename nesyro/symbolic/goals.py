@@ -47,8 +47,42 @@ class Know:
         return f"know whether {self.atom}"
 
 
-GoalItem = Subgoal | GLit | Know
+@dataclass(frozen=True)
+class Then:
+    """An order inside a goal: the items after it are to be achieved after those before it.
+
+    A goal without ``Then`` is a conjunction, as before. With it, the goal is a sequence of
+    *stages* (:func:`stages`), each a conjunction that must hold at some moment, in order — BabyAI's
+    "..., then ..." and "... after you ..." — while the end state need only satisfy the last.
+    A stage that already holds when it is reached counts as achieved (state semantics)."""
+
+    def __str__(self) -> str:
+        return "then"
+
+
+GoalItem = Subgoal | GLit | Know | Then
 Goal = tuple[GoalItem, ...]
+
+
+def stages(goal: Sequence[GoalItem]) -> tuple[tuple[Subgoal | GLit | Know, ...], ...]:
+    """The goal's stages in order (one stage for a plain conjunction); empty stages dropped."""
+    out: list[tuple[Subgoal | GLit | Know, ...]] = []
+    current: list[Subgoal | GLit | Know] = []
+    for g in goal:
+        if isinstance(g, Then):
+            if current:
+                out.append(tuple(current))
+            current = []
+        else:
+            current.append(g)
+    if current:
+        out.append(tuple(current))
+    return tuple(out)
+
+
+def is_ordered(goal: Sequence[GoalItem]) -> bool:
+    """True iff the goal has more than one stage."""
+    return len(stages(goal)) > 1
 
 
 def check_subgoal(domain: Domain, sg: Subgoal, objects: Iterable[Obj]) -> None:

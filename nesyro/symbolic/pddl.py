@@ -14,13 +14,13 @@ planner cache keys on it.
 from __future__ import annotations
 
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 from nesyro.symbolic.atoms import GLit, Lit, Obj
-from nesyro.symbolic.belief import Belief, Truth
+from nesyro.symbolic.belief import Belief, Truth, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, Skill
-from nesyro.symbolic.goals import GoalItem, Know, Subgoal, check_subgoal
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal, check_subgoal, is_ordered, stages
 
 NOT = "not_"
 KW = "kw_"
@@ -182,7 +182,15 @@ def planning_task(
     goal: Sequence[GoalItem],
     name: str = "task",
 ) -> tuple[str, str]:
-    """(domain text, problem text) for planning from ``belief`` towards ``goal``."""
+    """(domain text, problem text) for planning from ``belief`` towards ``goal``.
+
+    An ordered goal (one with :class:`~nesyro.symbolic.goals.Then`) is not one planning task:
+    plan it stage by stage with :func:`plan_goal`."""
+    if is_ordered(goal):
+        raise ValueError(
+            f"the goal {'; '.join(map(str, goal))!r} is ordered: plan it stage by stage "
+            "(nesyro.symbolic.pddl.plan_goal), one planning task per stage"
+        )
     subgoals = [g for g in goal if isinstance(g, Subgoal)]
     dom = domain_pddl(domain, _goal_action(domain, subgoals, objects) if subgoals else None)
     objs = " ".join(f"{o.name} - {o.type}" for o in sorted(objects))
@@ -204,3 +212,32 @@ def planning_task(
 def plan_calls(plan: Sequence[Sequence[str]]) -> tuple[SkillCall, ...]:
     """Planner steps as skill calls, without the synthetic goal action."""
     return tuple(SkillCall(s[0], tuple(s[1:])) for s in plan if s[0] != GOAL_ACTION)
+
+
+#: ``solve(domain text, problem text)`` -> the planner's steps, or None when it found no plan.
+StepSolver = Callable[[str, str], Sequence[Sequence[str]] | None]
+
+
+def plan_goal(
+    solve: StepSolver,
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    goal: Sequence[GoalItem],
+    name: str = "task",
+) -> tuple[SkillCall, ...] | None:
+    """Calls that achieve ``goal``'s stages in order, or None when a stage has no plan.
+
+    Each stage is planned from the belief the previous stages' calls lead to (their effects
+    assumed, as :func:`~nesyro.symbolic.belief.progress` does). Greedy: a stage is not planned
+    ahead for the next, so an order that only a detour in an earlier stage allows is missed —
+    acceptable for the missions that state orders (BabyAI's), whose stages are independent."""
+    calls: list[SkillCall] = []
+    for stage in stages(goal) or ((),):
+        plan = solve(*planning_task(domain, objects, belief, stage, name))
+        if plan is None:
+            return None
+        step = plan_calls(plan)
+        belief = progress(domain, objects, belief, step)
+        calls += step
+    return tuple(calls)
