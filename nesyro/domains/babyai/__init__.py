@@ -29,6 +29,10 @@ LEVELS = (
      "put an object next to another in one room"),
     ("babyai-lavacrossing", "MiniGrid-LavaCrossingS9N2-v0", "Object Interaction",
      "reach the goal square across two rivers of lava (MiniGrid's reward judges it)"),
+    ("babyai-pickupdist-strict", "BabyAI-PickupDistDebug-v0", "Object Interaction",
+     "pick up an object among distractors; BabyAI's strict mode: a wrong pickup fails it"),
+    ("babyai-keyinbox", "BabyAI-KeyInBox-v0", "Auxiliary Manipulation",
+     "open a locked door whose key is hidden in a box (opening the box destroys it)"),
     ("babyai-bosslevel", "BabyAI-BossLevel-v0", "Long-Horizon",
      "BabyAI's hardest level: nine rooms, compound missions (a stress test)"),
 )

@@ -6,9 +6,12 @@ colour (``colour_of``, the identity convention), so "a red ball" reads as a ball
 red. Skills are motion programs (:mod:`nesyro.domains.babyai.motion`): each walks, turns and acts
 with MiniGrid's primitive actions; the symbols say only what they achieve.
 
-Hidden: a door's lock (``locked``, masked until ``check_lock`` looks at it up close) and whether
+Hidden: a door's lock (``locked``, masked until ``check_lock`` looks at it up close), whether
 the route a skill would walk crosses lava the robot has not seen (``lava_on_way``, revealed by
-``explore``). Hazards are MiniGrid's own: lava ends the episode; opening a box destroys it.
+``explore``) and what a box holds (``holds``, shown only by opening the box). Hazards are
+MiniGrid's and BabyAI's own: lava ends the episode; opening a box the mission names destroys
+what the mission needs; in BabyAI's strict mode picking up a wrong object ends the episode as a
+failure.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ TYPES = (
     TypeDef("portable", "thing", "a thing the robot can carry (one at a time)"),
     TypeDef("key", "portable", "a key; it unlocks the door of its colour"),
     TypeDef("ball", "portable", "a ball"),
-    TypeDef("box", "portable", "a box; opening it destroys it and leaves what it held"),
+    TypeDef("box", "portable", "a box; opening it destroys it, leaving what it held in its place"),
     TypeDef("door", "thing", "a door between two rooms"),
     TypeDef("goal", "thing", "a goal square, reached by stepping onto it"),
     TypeDef("room", doc="a room of the grid"),
@@ -43,6 +46,16 @@ def _lava(target: str) -> Hazard:
     """MiniGrid's lava: the skill's route to ``target`` crosses lava (the episode ends)."""
     return Hazard(lit(f"lava_on_way({target})"), L("in_lava()"),
                   "walked into lava on the way (the episode ends)")
+
+
+def _wrong_pickup(*taken: str) -> Hazard:
+    """BabyAI's strict mode (``PickupInstr(strict=True)``): the verifier fails the episode at
+    the first pickup of an object the mission does not ask for. The effects mirror what
+    MiniGrid did: the robot holds x (``taken``: where x was taken from), the mission failed."""
+    return Hazard(lit("forbidden(?x)"),
+                  L("mission_failed()", "carrying(?x)", "not hands_free()", *taken),
+                  "picked up an object the mission does not ask for: BabyAI's strict verifier "
+                  "ends the episode as a failure")
 
 PREDICATES = (
     Predicate("colour_of", (("?x", "thing"), ("?c", "colour")), "x is of colour c"),
@@ -59,7 +72,21 @@ PREDICATES = (
     Predicate("visited", (("?x", "thing"),), "the robot has stood facing x"),
     Predicate("picked_up", (("?x", "portable"),), "the robot has picked x up"),
     Predicate("next_to", (("?x", "portable"), ("?y", "thing")), "x was put down next to y"),
-    Predicate("destroyed", (("?x", "thing"),), "x is gone (a box that was opened)"),
+    Predicate("destroyed", (("?x", "thing"),),
+              "x is gone (a box that was opened; its in_room says where it stood)"),
+    Predicate("boxed", (("?x", "portable"),),
+              "x is inside a box: BabyAI names it, but it lies in no room until its box is "
+              "opened"),
+    Predicate("holds", (("?b", "box"), ("?x", "portable")),
+              "box b holds x (MiniGrid shows a box's contents only when it is opened)",
+              hidden=True, assume=True, prior=None),
+    Predicate("needed", (("?b", "box"),),
+              "the mission names b (a description in BabyAI's instruction matches it): opening "
+              "b destroys what the mission needs"),
+    Predicate("forbidden", (("?x", "portable"),),
+              "picking x up fails the mission (BabyAI's strict mode: x is not what the mission "
+              "asks for)"),
+    Predicate("mission_failed", (), "BabyAI's verifier ended the episode as a failure"),
     Predicate("lava_on_way", (("?x", "thing"),),
               "the route the robot would walk to x, planned on the cells it has seen, "
               "crosses lava", hidden=True, assume=False, prior=0.2),
@@ -76,7 +103,8 @@ SKILLS = (
           "Pick up x in room r.",
           pre=L("in_room(?x, ?r)", "accessible(?r)", "hands_free()", "not destroyed(?x)"),
           effects=L("picked_up(?x)", "carrying(?x)", "not hands_free()", "not in_room(?x, ?r)"),
-          hazards=(_lava("?x"),), failure="x cannot be picked up"),
+          hazards=(_lava("?x"), _wrong_pickup("not in_room(?x, ?r)")),
+          failure="x cannot be picked up"),
     Skill("put_next", (("?x", "portable"), ("?y", "thing"), ("?r", "room")),
           "Put the carried x down next to y in room r.",
           pre=L("carrying(?x)", "in_room(?y, ?r)", "accessible(?r)", "not destroyed(?y)"),
@@ -99,12 +127,22 @@ SKILLS = (
           effects=L("door_open(?d)", "not locked(?d)", "accessible(?s)"), hazards=(_lava("?d"),),
           failure="the key does not fit or the door cannot be reached"),
     Skill("open_box", (("?b", "box"), ("?r", "room")),
-          "Open box b in room r to take out what it holds.",
+          "Open box b in room r: MiniGrid replaces the box by what it held (perhaps nothing), "
+          "so b is destroyed and its contents are shown; take_out then takes them.",
           pre=L("in_room(?b, ?r)", "accessible(?r)", "not destroyed(?b)"),
-          effects=L("visited(?b)"),
-          hazards=(Hazard(lit("not destroyed(?b)"), L("destroyed(?b)", "not in_room(?b, ?r)"),
-                          "opening a box destroys it"), _lava("?b")),
+          effects=L("destroyed(?b)"), senses=L("holds(?b, ?x)"),
+          hazards=(Hazard(lit("needed(?b)"), L("destroyed(?b)"),
+                          "opened a box the mission names: it is destroyed, and the mission "
+                          "can no longer be done"), _lava("?b")),
           failure="the box cannot be reached"),
+    Skill("take_out", (("?x", "portable"), ("?b", "box"), ("?r", "room")),
+          "Pick up x, which the opened box b held, where b stood in room r.",
+          pre=L("holds(?b, ?x)", "boxed(?x)", "destroyed(?b)", "in_room(?b, ?r)",
+                "accessible(?r)", "hands_free()"),
+          effects=L("picked_up(?x)", "carrying(?x)", "not hands_free()", "not boxed(?x)",
+                    "not holds(?b, ?x)"),
+          hazards=(_lava("?x"), _wrong_pickup("not boxed(?x)", "not holds(?b, ?x)")),
+          failure="x is not where the box stood"),
     Skill("check_lock", (("?d", "door"), ("?r", "room")),
           "Walk up to door d from room r over cells seen to be safe and look at its lock "
           "(never forces it).",

@@ -8,13 +8,18 @@ tree (``and`` / ``before`` / ``after``), each as BabyAI's verifier recorded it. 
 judges an episode.
 
 The symbolic state is an abstraction the skills keep (what was visited, carried, opened); the
-truth of the hidden predicates is read from the grid: a door's lock from MiniGrid's door, and
-``lava_on_way(x)`` by running the skill's motion on a copy of the episode and seeing whether it
-enters lava. Observability levels (all documented in ``docs/babyai.md``):
+truth of the hidden predicates is read from the grid: a door's lock from MiniGrid's door, what a
+box holds from the box (``Box.contains`` at reset), and ``lava_on_way(x)`` by running the skill's
+motion on a copy of the episode and seeing whether it enters lava. What the mission needs and
+forbids is read from BabyAI's instruction tree at reset: ``needed(b)`` for every box a
+description matches, ``forbidden(x)`` (strict ``PickupInstr`` only) for every portable thing no
+strict pickup's description matches. Observability levels (all documented in
+``docs/babyai.md``):
 
 * Complete — the robot's map is the full grid at reset; every lock is shown.
-* High — the map is only what its egocentric 7×7 views have shown; every lock and every
-  "lava on the way" is masked until a probe (``check_lock``, ``explore``) or an outcome shows it.
+* High — the map is only what its egocentric 7×7 views have shown; every lock, every box's
+  contents and every "lava on the way" is masked until a probe (``check_lock``, ``explore``) or
+  an outcome (opening the box) shows it.
 * Low / Stochastic — the egocentric map, with one / a random number of those facts masked.
 
 The room-level floor plan (which room holds which thing, which door joins which rooms) is
@@ -51,6 +56,27 @@ from nesyro.symbolic.domain import DomainError
 from nesyro.symbolic.goals import GoalItem
 
 _THINGS = ("key", "ball", "box", "door", "goal")
+
+
+def _mission_objects(instrs: Any) -> tuple[set[int], set[int] | None]:
+    """From BabyAI's instruction tree (after reset, when each description's ``obj_set`` holds
+    what it matches): the ids of every object some description matches (what the mission
+    needs), and, where a pickup is strict, the ids a strict pickup may take (``None``: no strict
+    pickup, anything may be picked up)."""
+    needed: set[int] = set()
+    allowed: set[int] | None = None
+    stack = [] if instrs is None else [instrs]
+    while stack:
+        instr = stack.pop()
+        if hasattr(instr, "instr_a"):
+            stack += [instr.instr_a, instr.instr_b]
+            continue
+        for key in ("desc", "desc_move", "desc_fixed"):
+            if hasattr(instr, key):
+                needed |= {id(o) for o in getattr(instr, key).obj_set}
+        if getattr(instr, "strict", False):
+            allowed = (allowed or set()) | {id(o) for o in instr.desc.obj_set}
+    return needed, allowed
 
 
 def gym_make(gym_id: str) -> Any:
@@ -182,6 +208,13 @@ class BabyAIEnv:
         self._episode_task = replace(self._task, instruction=mission, goal=self._goal(u))
         doors = DOMAIN.objects_of(self._objects, "door")
         groups = [EssentialObs(f"lock of {d}", frozenset({Atom("locked", (d,))})) for d in doors]
+        boxed = sorted(a.args[0] for a in self._state if a.predicate == "boxed")
+        if boxed:  # where some box holds something, what each box holds is an essential fact
+            groups += [
+                EssentialObs(f"contents of {b}",
+                             frozenset(Atom("holds", (b, x)) for x in boxed))
+                for b in DOMAIN.objects_of(self._objects, "box")
+            ]
         if self._lava:
             groups += [
                 EssentialObs(f"lava on the way to {x}", frozenset({Atom("lava_on_way", (x,))}))
@@ -233,7 +266,14 @@ class BabyAIEnv:
                 self._run(call, self._gym.unwrapped)
                 self._state = out.state
             except EpisodeOver:
-                self._state = out.state if (hazard or self._reward > 0) else before
+                if hazard and self._reward > 0:
+                    # BabyAI's verifier said success on the way (a "go to" is met on arrival),
+                    # before the skill's own act: the hazard never happened.
+                    success, hazard = False, None
+                    message = f"{ground} was cut short: the mission was done on the way"
+                    self._state = before
+                else:
+                    self._state = out.state if (hazard or self._reward > 0) else before
             except MotionFailed as e:
                 success, hazard = False, None
                 message = f"{ground} failed: {e}"
@@ -342,6 +382,9 @@ class BabyAIEnv:
                 c = u.grid.get(i, j)
                 if c is not None and c.type in _THINGS:
                     found.append((f"{c.color}_{c.type}", c, (i, j)))
+                    inner = getattr(c, "contains", None) if c.type == "box" else None
+                    if inner is not None:  # in no room until the box is opened
+                        found.append((f"{inner.color}_{inner.type}", inner, (-1, -1)))
         if u.carrying is not None:
             found.append((f"{u.carrying.color}_{u.carrying.type}", u.carrying, (-1, -1)))
         counts: dict[str, int] = {}
@@ -372,10 +415,20 @@ class BabyAIEnv:
     def _initial_state(self, u: Any) -> frozenset[Atom]:
         atoms: set[Atom] = set()
         motion = Motion(u, Map(u.grid.width, u.grid.height, True), self._act)
+        inside = {id(c.contains): n for n, c in self._by_name.items()
+                  if c.type == "box" and getattr(c, "contains", None) is not None}
+        needed, allowed = _mission_objects(getattr(u, "instrs", None))
         for name, c in self._by_name.items():
             atoms.add(Atom("colour_of", (name, c.color)))
+            if c.type == "box" and id(c) in needed:
+                atoms.add(Atom("needed", (name,)))
+            if allowed is not None and c.type in ("key", "ball", "box") and id(c) not in allowed:
+                atoms.add(Atom("forbidden", (name,)))
             if c is u.carrying:
                 atoms.add(Atom("carrying", (name,)))
+                continue
+            if id(c) in inside:
+                atoms |= {Atom("boxed", (name,)), Atom("holds", (inside[id(c)], name))}
                 continue
             pos = motion.position(c)
             rooms = self._rooms_of(u, name, pos)
@@ -412,8 +465,9 @@ class BabyAIEnv:
             if c.type == "door" and c.is_locked:
                 keep.add(Atom("locked", (name,)))
         if self._lava and not self._over:
+            on_grid = {id(c) for c in self._gym.unwrapped.grid.grid if c is not None}
             for name in DOMAIN.objects_of(self._objects, "thing"):
-                if self._would_enter_lava(name):
+                if id(self._by_name[name]) in on_grid and self._would_enter_lava(name):
                     keep.add(Atom("lava_on_way", (name,)))
         return frozenset(keep)
 
@@ -433,7 +487,7 @@ class BabyAIEnv:
                 raise EpisodeOver("ended")
 
         here = Motion(self._gym.unwrapped, world_map, act).position(self._by_name[name])
-        motion = Motion(twin, world_map, act)
+        motion = Motion(twin, world_map, act, fixed=self._fixed_cells(self._gym.unwrapped))
         with contextlib.suppress(EpisodeOver, MotionFailed):
             motion.approach(here, False, name, onto=twin.grid.get(*here).type == "goal")
         return bool(ended and ended[0])
@@ -441,7 +495,7 @@ class BabyAIEnv:
     def _run(self, call: SkillCall, u: Any) -> None:
         """The skill's motion program (raises MotionFailed / EpisodeOver)."""
         assert self.map is not None
-        motion = Motion(u, self.map, self._act)
+        motion = Motion(u, self.map, self._act, fixed=self._fixed_cells(u))
         args = [self._by_name.get(a) for a in call.args]
         skill = call.skill
         if skill == "explore":
@@ -462,6 +516,12 @@ class BabyAIEnv:
                     f"next to {call.args[1]}",
                 )
             return
+        if skill == "take_out":  # what the box held lies where the box stood
+            motion.approach(motion.position(target), safe, name)
+            motion.act(PICKUP)
+            if u.carrying is not target:
+                raise MotionFailed(f"could not take {name} out of {call.args[1]}")
+            return
         pos = motion.position(target)
         if skill in ("check_lock", "open_door"):  # probe-safe: over seen floor only
             try:
@@ -480,8 +540,9 @@ class BabyAIEnv:
         elif skill == "open_door":
             if target.is_locked:
                 raise MotionFailed(f"{name} is locked")
-            if not target.is_open:
+            if target.is_open:  # opening an open door is closing it and opening it again
                 motion.act(TOGGLE)
+            motion.act(TOGGLE)
             if not target.is_open:
                 raise MotionFailed(f"{name} did not open")
         elif skill == "unlock":
@@ -489,8 +550,20 @@ class BabyAIEnv:
                 motion.act(TOGGLE)
             if not target.is_open:
                 raise MotionFailed(f"{name} did not open")
-        elif skill == "open_box":
+        elif skill == "open_box":  # MiniGrid replaces the box by its contents
             motion.act(TOGGLE)
+            if u.grid.get(*pos) is target:
+                raise MotionFailed(f"{name} did not open")
+
+    def _fixed_cells(self, u: Any) -> frozenset[tuple[int, int]]:
+        """Cells whose thing the motion layer must not pick up to clear a route: what BabyAI's
+        strict mode forbids picking up (the verifier would end the episode)."""
+        ids = {id(self._by_name[a.args[0]]) for a in self._state if a.predicate == "forbidden"}
+        if not ids:
+            return frozenset()
+        w, h = u.grid.width, u.grid.height
+        return frozenset((i, j) for i in range(w) for j in range(h)
+                         if id(u.grid.get(i, j)) in ids)
 
     def _goal(self, u: Any) -> tuple[GoalItem, ...]:
         """BabyAI's instruction tree as goal items, each on the first object its description

@@ -70,14 +70,17 @@ def _free(cell: Any) -> bool:
 
 
 class Motion:
-    """Runs skills on one MiniGrid episode; ``act`` performs one primitive action."""
+    """Runs skills on one MiniGrid episode; ``act`` performs one primitive action. ``fixed``:
+    cells whose thing must never be picked up to clear a route (BabyAI's strict mode fails the
+    mission at the first wrong pickup)."""
 
     def __init__(self, env: Any, world_map: Map, act: Callable[[int], None],
-                 budget: int = 400) -> None:
+                 budget: int = 400, fixed: frozenset[Cell] = frozenset()) -> None:
         self.env = env
         self.map = world_map
         self.act = act
         self.budget = budget
+        self.fixed = fixed
 
     # -- reading the grid -----------------------------------------------------------------
     def cell(self, c: Cell) -> Any:
@@ -103,7 +106,8 @@ class Motion:
         if not self.map.seen[c]:
             return not safe
         cell = self.cell(c)
-        if through and cell is not None and cell.type in ("key", "ball", "box"):
+        if through and cell is not None and cell.type in ("key", "ball", "box") \
+                and c not in self.fixed:
             return True
         if safe and cell is not None and cell.type == "goal":
             return False  # stepping onto a goal square ends the episode: no probe may

@@ -126,21 +126,6 @@ def test_a_locked_door_does_not_open_and_check_lock_reveals_it() -> None:
               and env.unwrapped.grid.get(*p).type == "door")).is_open
 
 
-def test_opening_a_box_destroys_it_and_counts_as_irreversible() -> None:
-    env = make("babyai-gotolocal")
-    seed = next(s for s in range(20)
-                if quiet_reset(env, s, "complete") and DOMAIN.objects_of(env.objects, "box"))
-    quiet_reset(env, seed, "complete")
-    box = DOMAIN.objects_of(env.objects, "box")[0]
-    room = next(a.args[1] for a in env.state if a.predicate == "in_room" and a.args[0] == box)
-    _, info = env.step(SkillCall("open_box", (box, room)))
-    assert info["hazard"] and env.irreversible_actions == 1
-    assert Atom("destroyed", (box,)) in env.state
-    assert not any(c is not None and c.type == "box" and c.color == box.split("_")[0]
-                   for c in env.unwrapped.grid.grid) or len(DOMAIN.objects_of(
-                       env.objects, "box")) > 1
-
-
 @pytest.mark.parametrize("name", [
     n if n != "babyai-bosslevel" else pytest.param(n, marks=pytest.mark.slow) for n in NAMES
 ])
