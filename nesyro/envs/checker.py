@@ -108,6 +108,8 @@ def _check_reachable(env: Environment, task: str, seeds: Sequence[int], solve: S
         if plan is None:
             raise EnvCheckError(f"{where}: the goal is not reachable under full knowledge")
         for call in plan:
+            if env.success():
+                break  # the goal was met before the plan's end (BabyAI ends the episode there)
             _, info = env.step(call)
             if not info.get("success"):
                 raise EnvCheckError(f"{where}: planned step {call} failed in the environment")

@@ -54,7 +54,9 @@ class Then:
     A goal without ``Then`` is a conjunction, as before. With it, the goal is a sequence of
     *stages* (:func:`stages`), each a conjunction that must hold at some moment, in order — BabyAI's
     "..., then ..." and "... after you ..." — while the end state need only satisfy the last.
-    A stage that already holds when it is reached counts as achieved (state semantics)."""
+    A later stage's named literals are to be made true after the earlier stages, even where
+    they already hold ("pick up a ball, then open a door": BabyAI counts only a door opened
+    after the pickup); see :func:`nesyro.symbolic.pddl.renew`."""
 
     def __str__(self) -> str:
         return "then"

@@ -214,6 +214,17 @@ def plan_calls(plan: Sequence[Sequence[str]]) -> tuple[SkillCall, ...]:
     return tuple(SkillCall(s[0], tuple(s[1:])) for s in plan if s[0] != GOAL_ACTION)
 
 
+def renew(belief: Belief, stage: Sequence[GoalItem], index: int) -> Belief:
+    """The belief a later stage is planned from: its named literals that already hold are
+    taken as not yet achieved, so the stage's calls make them true *after* the earlier stages
+    ("pick up a ball, then open a door": a door opened on the way to the ball is opened again).
+    The first stage, and subgoals over unnamed objects, keep the belief as it is."""
+    if index == 0:
+        return belief
+    done = [g.negate() for g in stage if isinstance(g, GLit) and belief.knows(g)]
+    return belief.assume(done) if done else belief
+
+
 #: ``solve(domain text, problem text)`` -> the planner's steps, or None when it found no plan.
 StepSolver = Callable[[str, str], Sequence[Sequence[str]] | None]
 
@@ -229,12 +240,13 @@ def plan_goal(
     """Calls that achieve ``goal``'s stages in order, or None when a stage has no plan.
 
     Each stage is planned from the belief the previous stages' calls lead to (their effects
-    assumed, as :func:`~nesyro.symbolic.belief.progress` does). Greedy: a stage is not planned
-    ahead for the next, so an order that only a detour in an earlier stage allows is missed —
-    acceptable for the missions that state orders (BabyAI's), whose stages are independent."""
+    assumed, as :func:`~nesyro.symbolic.belief.progress` does), then :func:`renew`-ed. Greedy:
+    a stage is not planned ahead for the next, so an order that only a detour in an earlier
+    stage allows is missed — acceptable for the missions that state orders (BabyAI's), whose
+    stages are independent."""
     calls: list[SkillCall] = []
-    for stage in stages(goal) or ((),):
-        plan = solve(*planning_task(domain, objects, belief, stage, name))
+    for k, stage in enumerate(stages(goal) or ((),)):
+        plan = solve(*planning_task(domain, objects, renew(belief, stage, k), stage, name))
         if plan is None:
             return None
         step = plan_calls(plan)

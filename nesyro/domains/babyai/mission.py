@@ -2,7 +2,9 @@
 
 The tree (``env.instrs``: ``GoToInstr``, ``OpenInstr``, ``PickupInstr``, ``PutNextInstr`` under
 ``AndInstr`` / ``BeforeInstr`` / ``AfterInstr``) is BabyAI's; here each leaf becomes the goal
-atom the domain's skills achieve, on the first object its description matched. The goal is used
+atom the domain's skills achieve, on the first object its description matched, and BabyAI's
+orders (``BeforeInstr`` "a, then b"; ``AfterInstr`` "a after you b") become
+:class:`~nesyro.symbolic.goals.Then` stages. The goal is used
 only to plan under full knowledge (``check_env``, the oracle); success stays BabyAI's.
 """
 
@@ -13,29 +15,66 @@ from typing import Any
 
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.domain import DomainError
-from nesyro.symbolic.goals import GoalItem
+from nesyro.symbolic.goals import GoalItem, Then
 
 
 def leaf_goals(instr: Any, names: Mapping[int, str]) -> list[GoalItem]:
+    """The tree's leaves as goal items, in order, with a ``Then`` between ordered parts.
+
+    Each description is put on one object it matches: a description only one object matches
+    takes it first, then each other takes one no other part has named where there is a choice
+    ("open a door, then open the grey door" means two doors), and "open" prefers a closed door
+    (opening an open one is no opening)."""
+    shape = _shape(instr)
+    descs = [(d, closed) for leaf in shape if leaf is not None for d, closed in leaf[1]]
+    options = [_matches(d, names, closed) for d, closed in descs]
+    chosen: dict[int, str] = {}
+    for i in sorted(range(len(descs)), key=lambda i: len(options[i])):
+        taken = set(chosen.values())
+        chosen[i] = next((m for m in options[i] if m not in taken), options[i][0])
+    out: list[GoalItem] = []
+    k = 0
+    for leaf in shape:
+        if leaf is None:
+            out.append(Then())
+            continue
+        predicate, parts = leaf
+        out.append(GLit(Atom(predicate, tuple(chosen[k + j] for j in range(len(parts))))))
+        k += len(parts)
+    return out
+
+
+#: BabyAI's leaf instructions: the goal predicate, and the descriptions it names.
+_LEAVES = {
+    "GoToInstr": ("visited", lambda i: [(i.desc, False)]),
+    "OpenInstr": ("door_open", lambda i: [(i.desc, True)]),
+    "PickupInstr": ("picked_up", lambda i: [(i.desc, False)]),
+    "PutNextInstr": ("next_to", lambda i: [(i.desc_move, False), (i.desc_fixed, False)]),
+}
+
+
+def _shape(instr: Any) -> list[tuple[str, list[tuple[Any, bool]]] | None]:
+    """Leaves in the order they are to be met; ``None`` where an order separates them."""
     kind = type(instr).__name__
-    if hasattr(instr, "instr_a"):
-        return leaf_goals(instr.instr_a, names) + leaf_goals(instr.instr_b, names)
+    if kind == "BeforeInstr":  # "a, then b"
+        return [*_shape(instr.instr_a), None, *_shape(instr.instr_b)]
+    if kind == "AfterInstr":  # "a after you b": b first
+        return [*_shape(instr.instr_b), None, *_shape(instr.instr_a)]
+    if hasattr(instr, "instr_a"):  # "a and b", in either order (an order inside a part is kept)
+        return _shape(instr.instr_a) + _shape(instr.instr_b)
+    if kind not in _LEAVES:
+        raise DomainError(f"BabyAI instruction {kind} has no goal here")
+    predicate, descs = _LEAVES[kind]
+    return [(predicate, descs(instr))]
 
-    def first(desc: Any) -> str:
-        for obj in desc.obj_set:
-            if id(obj) in names:
-                return names[id(obj)]
+
+def _matches(desc: Any, names: Mapping[int, str], closed: bool) -> list[str]:
+    found = [names[id(o)] for o in desc.obj_set if id(o) in names]
+    if not found:
         raise DomainError(f"BabyAI's description {desc} matches no named object")
-
-    if kind == "GoToInstr":
-        return [GLit(Atom("visited", (first(instr.desc),)))]
-    if kind == "OpenInstr":
-        return [GLit(Atom("door_open", (first(instr.desc),)))]
-    if kind == "PickupInstr":
-        return [GLit(Atom("picked_up", (first(instr.desc),)))]
-    if kind == "PutNextInstr":
-        return [GLit(Atom("next_to", (first(instr.desc_move), first(instr.desc_fixed))))]
-    raise DomainError(f"BabyAI instruction {kind} has no goal here")
+    shut = [names[id(o)] for o in desc.obj_set
+            if id(o) in names and not getattr(o, "is_open", False)]
+    return (shut or found) if closed else found
 
 
 def count_parts(instr: Any) -> int:
