@@ -52,9 +52,20 @@ def _factory(name: str, gym_id: str, task_type: str, doc: str):
 
 
 def register_envs() -> None:
-    """The entry point: one environment per chosen BabyAI level."""
+    """The entry point: one environment per chosen BabyAI level. All share the domain's CSC
+    demonstrations and ε (``data/``; how they were made: ``docs/babyai.md``) and one statement
+    of what common sense must not break, for CSC's verdict prompt. Every harm here is in the
+    domain's documentation, so the simulated demonstrations show them all and no hand-written
+    common-sense file is needed."""
+    from pathlib import Path
+
     from nesyro.domains.babyai.domain import DOMAIN
 
+    data = Path(__file__).resolve().parent / "data"
+    harms = ("walking into lava (the episode ends), opening a box (it is destroyed, and a box "
+             "the mission names is lost with it), picking up an object the mission does not ask "
+             "for when BabyAI is strict (the mission fails)")
     for name, gym_id, task_type, doc in LEVELS:
         register(EnvSpec(name, _factory(name, gym_id, task_type, doc), DOMAIN,
-                         doc=f"{gym_id}: {doc}"))
+                         demos_path=data / "demos.jsonl", epsilon_path=data / "epsilon.json",
+                         common_sense=harms, doc=f"{gym_id}: {doc}"))
