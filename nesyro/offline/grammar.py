@@ -19,7 +19,8 @@ destination's type: the one binary relation onto that type some skill's effect a
 Grammar (``[x]`` optional, ``x*`` repeated, ``|`` alternatives)::
 
     instruction := [context [","]] clause (sep clause | context)* [punct]
-    sep         := "," | ";" | "." | "and" | "then" | "," "and" ...
+    sep         := "," | ";" | "." | "and" | "then" | "," "and" ... | "after you" | "before you"
+                   -- "then" / "before you": what follows comes after; "after you": before
     context     := ("in" | "with") [det] [CONDITION] [PLACE]     -- a stated condition (hint)
     clause      := MOVE np_list [context] prep np                -- relation from the target's type
                  | SKILL_VERB np_list [PARTICLE] [[context] prep np]   -- the skill's purpose
@@ -58,7 +59,7 @@ from nesyro.offline.lexicon import (
 from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.domain import Domain, DomainError, Skill
-from nesyro.symbolic.goals import GoalItem, Know, Subgoal
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal, Then
 
 __all__ = [
     "InstructionError",
@@ -454,20 +455,36 @@ class _Parser:
             raise InstructionError(
                 "empty instruction: say what to do, e.g. 'move two <things> onto <a place>'"
             )
-        items: list[GoalItem] = []
+        # Stages in the order they are to be met: "then" / "before you" open the next one,
+        # "after you" one before the current (BabyAI's "a after you b" is b, then a).
+        segments: list[list[GoalItem]] = [[]]
+        cur = 0
         probe = True
         self.context()
         while self.accept(*_SEPARATORS):
             pass
         while not self.at_end():
             clause_items, clause_probe = self.clause()
-            items.extend(clause_items)
+            segments[cur].extend(clause_items)
             probe = probe and clause_probe
             seen_sep = False
             while True:
                 if self.context():
                     continue
-                if self.accept(*_SEPARATORS):
+                if self.accept_phrase(("after", "you")):
+                    segments.insert(cur, [])
+                    seen_sep = True
+                    continue
+                if self.accept_phrase(("before", "you")):
+                    cur += 1
+                    segments.insert(cur, [])
+                    seen_sep = True
+                    continue
+                sep = self.accept(*_SEPARATORS)
+                if sep is not None:
+                    if sep == "then" and segments[cur]:
+                        cur += 1
+                        segments.insert(cur, [])
                     seen_sep = True
                     continue
                 break
@@ -478,11 +495,13 @@ class _Parser:
                     "'and', ',' or the end of the instruction",
                     "clauses joined by and / then / , ; and contexts such as 'in a <place>'",
                 )
-        if not items:
+        parts = [tuple(dict.fromkeys(seg)) for seg in segments if seg]
+        if not parts:
             raise InstructionError(f"no task found in {self.text!r}: say what to do with a verb")
-        return ParsedInstruction(
-            tuple(dict.fromkeys(items)), tuple(dict.fromkeys(self.hints)), probe, self.text
-        )
+        items: list[GoalItem] = []
+        for k, part in enumerate(parts):
+            items += [*([Then()] if k else []), *part]
+        return ParsedInstruction(tuple(items), tuple(dict.fromkeys(self.hints)), probe, self.text)
 
     def context(self) -> bool:
         """``in a dark room`` / ``in the dark`` / ``with the lights off``: a condition the

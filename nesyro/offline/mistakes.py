@@ -40,7 +40,7 @@ from nesyro.policy.writer import WriteRequest
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.goals import GoalItem, Subgoal
+from nesyro.symbolic.goals import GoalItem, Subgoal, Then
 
 __all__ = [
     "CODE_KINDS",
@@ -214,7 +214,7 @@ def named_predicates(request: WriteRequest) -> frozenset[str]:
             out.add(g.relation)
             if g.category is not None and identity is not None:
                 out.add(identity)
-        else:
+        elif not isinstance(g, Then):
             out.add(g.atom.predicate)
     return frozenset(out)
 

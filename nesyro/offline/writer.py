@@ -34,8 +34,8 @@ from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill, naive_completion
-from nesyro.symbolic.goals import GoalItem, Know, Subgoal
-from nesyro.symbolic.pddl import GOAL_ACTION, plan_calls, planning_task
+from nesyro.symbolic.goals import GoalItem, Know, Subgoal, Then, stages
+from nesyro.symbolic.pddl import GOAL_ACTION, plan_calls, planning_task, renew
 from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
 
 __all__ = [
@@ -192,6 +192,8 @@ class _Plan:
     start: frozenset[Atom]  # the believed state planned from (after the frozen prefix)
     final: frozenset[Atom]
     assumption: str
+    #: per later stage of an ordered goal: (calls before it in this plan, its calls)
+    stages: tuple[tuple[int, tuple[SkillCall, ...]], ...] = ()
 
 
 class OfflineWriter:
@@ -230,7 +232,7 @@ class OfflineWriter:
             raise WriterError(f"a frozen call is invalid: {e}") from None
         first = self._restore_first(domain, objects, belief, hints, request.instruction)
         belief = progress(full, objects, belief, first)
-        plan = self._plan(domain, objects, belief, goal, request.instruction)
+        plan = self._plan_stages(full, domain, objects, belief, goal, request.instruction)
         calls = (*request.frozen, *first, *plan.calls)
         code = self._code(request, calls)
         start = believed_state(
@@ -283,6 +285,37 @@ class OfflineWriter:
         return self._plan(domain, objects, belief, goal, instruction).calls
 
     # -- planning --------------------------------------------------------------------------
+    def _plan_stages(
+        self,
+        full: Domain,
+        domain: Domain,
+        objects: tuple[Obj, ...],
+        belief: Belief,
+        goal: tuple[GoalItem, ...],
+        instruction: str,
+    ) -> _Plan:
+        """An ordered goal ("..., then ...") is planned stage by stage, each from the belief the
+        earlier stages lead to (renewed: what the stage names is made true after them); the
+        spec then orders each stage's achieving calls after the previous stage's last call."""
+        parts = stages(goal)
+        if len(parts) < 2:
+            return self._plan(domain, objects, belief, goal, instruction)
+        plans: list[_Plan] = []
+        for k, stage in enumerate(parts):
+            plans.append(self._plan(domain, objects, renew(belief, stage, k), stage, instruction))
+            belief = progress(full, objects, belief, plans[-1].calls)
+        resolved: list[GoalItem] = []
+        for k, p in enumerate(plans):
+            resolved += [*([Then()] if k else []), *p.goal]
+        careful = all(p.assumption == "known identities" for p in plans)
+        return _Plan(
+            tuple(c for p in plans for c in p.calls), tuple(resolved),
+            tuple(w for p in plans for w in p.witnesses), plans[0].start, plans[-1].final,
+            "known identities" if careful else "naive",
+            tuple((sum(len(q.calls) for q in plans[:k]), p.calls)
+                  for k, p in enumerate(plans) if k),
+        )
+
     def _plan(
         self,
         domain: Domain,
@@ -413,7 +446,10 @@ class OfflineWriter:
             "arg_constraints": _arg_constraints(request.domain, subgoals),
             "order": [
                 {"before": b, "after": a}
-                for b, a in order_constraints(request.domain, objects, start, calls)
+                for b, a in dict.fromkeys((
+                    *order_constraints(request.domain, objects, start, calls),
+                    *_stage_order(plan),
+                ))
             ],
             "forbidden": [
                 f"{s.name}({', '.join('?' * s.arity)})"
@@ -423,6 +459,19 @@ class OfflineWriter:
             "max_calls": 2 * len(calls) + 2,
         }
         return spec
+
+
+def _stage_order(plan: _Plan) -> tuple[tuple[str, str], ...]:
+    """An ordered goal's order as call constraints: each later stage's calls after the last
+    call of the stage before it (ground, so the verifier checks exactly these calls)."""
+    out: list[tuple[str, str]] = []
+    for before, calls in plan.stages:
+        if before == 0:
+            continue
+        last = _show(_pattern(plan.calls[before - 1], plan.calls[before - 1].args))
+        out += [(last, _show(_pattern(c, c.args))) for c in calls
+                if _show(_pattern(c, c.args)) != last]
+    return tuple(out)
 
 
 def _assume(belief: Belief, hints: Sequence[GLit]) -> Belief:

@@ -173,7 +173,8 @@ PARSES = [
     ("lay knife_1 on the worktop", ["lies_on(knife_1, worktop)"]),
     ("flip the door switch", ["bright()"]),
     ("turn the stove on and switch on the lamp", ["running(stove)", "bright()"]),
-    ("open the cold tap and then open the cupboard", ["flowing(cold_tap)", "ajar(high_cupboard)"]),
+    ("open the cold tap and then open the cupboard",
+     ["flowing(cold_tap)", "then", "ajar(high_cupboard)"]),
 ]
 
 
@@ -242,7 +243,7 @@ def test_written_code_passes_the_verifier_and_does_the_task(
             assert any(c.skill == "examine" for c in calls), result.code
         elif isinstance(item, GLit):
             assert item.holds(state), (text, result.code)
-        else:
+        elif isinstance(item, Subgoal):
             assert len(satisfied_by(KITCHEN, item, state, OBJECTS)) >= item.count, result.code
 
 
@@ -264,3 +265,42 @@ def test_a_registered_lexicon_adds_synonyms() -> None:
         assert vocabulary(KITCHEN).verbs["rinse"] == "drop_in"
     finally:
         register_lexicon(KITCHEN.name, Lexicon())
+
+
+def test_orders_in_an_instruction_become_goal_stages() -> None:
+    """"then" / "before you" put what follows later, "after you" puts it first (BabyAI's "a
+    after you b" is b, then a); "and" stays a conjunction."""
+    b = belief()
+
+    def read(text: str) -> list[str]:
+        return [show(g) for g in parse_instruction(text, KITCHEN, OBJECTS, belief=b).goal]
+
+    assert read("open the cupboard after you turn on the stove") == [
+        "running(stove)", "then", "ajar(high_cupboard)"]
+    assert read("open the cupboard before you turn on the stove") == [
+        "ajar(high_cupboard)", "then", "running(stove)"]
+    assert read("open the cupboard and turn on the stove") == [
+        "ajar(high_cupboard)", "running(stove)"]
+
+
+def test_the_verifier_holds_the_written_code_to_the_stated_order(planner: FastDownward) -> None:
+    """The writer plans an ordered goal stage by stage and its spec orders the stages' calls:
+    the code does the kettle first, and the same calls the other way round fail Z3."""
+    text = "turn on the kettle, then open the cupboard"
+    b = belief()
+    result = OfflineWriter(planner).write(WriteRequest(text, KITCHEN, OBJECTS, b))
+    names = [o.name for o in (*KITCHEN.constants, *OBJECTS)]
+    calls = parse_policy(result.code, KITCHEN.skill_arities(), names).calls
+    spec = TaskSpec.parse_json(result.spec_json)
+    kettle = next(i for i, c in enumerate(calls) if "kettle" in c.args)
+    cupboard = next(i for i, c in enumerate(calls) if "high_cupboard" in c.args)
+    assert kettle < cupboard, result.code
+    assert verify(KITCHEN, OBJECTS, b, spec, calls).ok
+    swapped = list(calls)
+    swapped[kettle], swapped[cupboard] = swapped[cupboard], swapped[kettle]
+    v = verify(KITCHEN, OBJECTS, b, spec, swapped)
+    assert not v.ok and "order" in v.feedback(), v.feedback()
+    # the same instruction with "and" has no order to break
+    plain = OfflineWriter(planner).write(
+        WriteRequest("turn on the kettle and open the cupboard", KITCHEN, OBJECTS, b))
+    assert verify(KITCHEN, OBJECTS, b, TaskSpec.parse_json(plain.spec_json), swapped).ok

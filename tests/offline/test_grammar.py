@@ -102,7 +102,7 @@ NEW_PHRASINGS = [
     (
         "tabletop",
         "Please move tomato_1 and tomato_3 onto the plate, then open drawer_bottom.",
-        ["at(tomato_1, plate)", "at(tomato_3, plate)", "drawer_open(drawer_bottom)"],
+        ["at(tomato_1, plate)", "at(tomato_3, plate)", "then", "drawer_open(drawer_bottom)"],
     ),
     ("tabletop", "In a dark room, open two drawers", ["drawer_open/drawer/2/None/None"]),
     (
@@ -127,7 +127,7 @@ NEW_PHRASINGS = [
     (
         "tabletop",
         "look in drawer_bottom and then close it",
-        ["know whether empty(drawer_bottom)", "not drawer_open(drawer_bottom)"],
+        ["know whether empty(drawer_bottom)", "then", "not drawer_open(drawer_bottom)"],
     ),
 ]
 

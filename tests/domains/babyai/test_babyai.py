@@ -23,7 +23,8 @@ from nesyro.offline.grammar import parse_instruction
 from nesyro.offline.lexicon import InstructionError
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.goals import Then
+from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward
 
 NAMES = tuple(n for n, *_ in LEVELS)
@@ -42,10 +43,12 @@ def quiet_reset(env: Environment, seed: int, level: str = "high") -> tuple[Any, 
 
 
 def full_plan(env: Environment, fd: FastDownward) -> tuple[SkillCall, ...] | None:
-    dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(),
-                              env.current_task.goal)
-    res = fd.solve(dom, prob)
-    return plan_calls(res.plan) if res.ok else None
+    return full_plan_of(env, fd, env.current_task.goal)
+
+
+def full_plan_of(env: Environment, fd: FastDownward, goal) -> tuple[SkillCall, ...] | None:
+    return plan_goal(lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
+                     env.domain, env.objects, env.full_knowledge(), goal)
 
 
 def test_every_level_is_found_through_the_plugins_own_entry_point() -> None:
@@ -66,14 +69,35 @@ def test_each_level_conforms(name: str, fd: FastDownward) -> None:
               absent_ok=ABSENT_OK)
 
 
-def test_bosslevel_conforms_on_missions_without_an_order(fd: FastDownward) -> None:
-    """BossLevel seed 0 asks "... after you ...": a goal is a conjunction, so the planner may
-    meet its parts in the wrong order and BabyAI's verifier then (rightly) says no. Seeds
-    1-3 have no order; with them the level conforms."""
+def test_bosslevel_conforms_with_ordered_missions(fd: FastDownward) -> None:
+    """BossLevel's orders are goal stages: seed 29 asks "open the grey door after you go to the
+    grey key and open a door", seed 34 "pick up a ball, then open a door" (the door opened on
+    the way to the ball must be opened again after the pickup). Both reach BabyAI's success
+    only because the stages are planned in order and renewed; seeds 1-3 have no order."""
     with contextlib.redirect_stdout(io.StringIO()):
         check_env(make("babyai-bosslevel"),
                   lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
-                  seeds=(1, 2, 3), absent_ok=ABSENT_OK)
+                  seeds=(1, 2, 3, 29, 34), levels=(Level.COMPLETE, Level.HIGH),
+                  absent_ok=ABSENT_OK)
+
+
+def test_an_unordered_plan_fails_babyais_verifier_where_the_staged_one_passes(
+        fd: FastDownward) -> None:
+    """The order matters to BabyAI: on seed 34 the same goal planned as one conjunction opens
+    the door before the pickup, and BabyAI's verifier never says success."""
+    env = make("babyai-bosslevel")
+    quiet_reset(env, 34, "complete")
+    goal = env.current_task.goal
+    assert [str(g) for g in goal][1] == "then"
+    flat = tuple(g for g in goal if not isinstance(g, Then))
+    for call in full_plan_of(env, fd, flat) or ():
+        env.step(call)
+    assert not env.success()
+    quiet_reset(env, 34, "complete")
+    for call in full_plan_of(env, fd, goal) or ():
+        if not env.success():
+            env.step(call)
+    assert env.success()
 
 
 def test_objects_are_named_by_colour_and_type_and_the_mission_is_babyais() -> None:
@@ -186,15 +210,17 @@ def test_the_offline_grammar_reads_the_levels_missions(name: str) -> None:
             assert rel == want.atom.predicate, mission
 
 
-def test_what_the_grammar_cannot_read_fails_in_one_line() -> None:
-    """BabyAI's locations ("on your left") and orders ("after you") are beyond the generic
-    grammar: the writer says so instead of guessing."""
+def test_babyais_orders_are_read_and_its_locations_fail_in_one_line() -> None:
+    """"a after you b" is read as b, then a (as BabyAI's AfterInstr means); BabyAI's locations
+    ("on your left") are beyond the generic grammar: the writer says so instead of guessing."""
     env = make("babyai-bosslevel")
     quiet_reset(env, 1)
-    for text in ("open the red door on your left",
-                 "pick up a purple ball after you open a red door"):
-        with pytest.raises(InstructionError):
-            parse_instruction(text, DOMAIN, env.objects)
+    goal = parse_instruction("pick up a purple ball after you open a red door", DOMAIN,
+                             env.objects).goal
+    assert [getattr(g, "relation", None) or str(g) for g in goal] == [
+        "door_open", "then", "picked_up"]
+    with pytest.raises(InstructionError):
+        parse_instruction("open the red door on your left", DOMAIN, env.objects)
 
 
 def test_an_episode_is_filmed_with_the_skill_captioned(tmp_path: Path) -> None:
