@@ -167,7 +167,9 @@ LEXICON = Lexicon(
            "the and get to": "go_to", "pick up": "pick_up", "put": "put_next",
            "open": "open_door"},
     prepositions=("next to",),
-    nouns={"object": "thing"},
+    # BabyAI says "object" where a description has no type; only missions about what can be
+    # carried leave the type out (PickupDist: "pick up a red object"), so it reads as portable.
+    nouns={"object": "portable"},
     # MiniGrid's lava levels say "avoid the lava and get to the green goal square": staying out
     # of lava is the domain's hazard, not a goal, so "avoid ... lava" is dropped and what is
     # left ("the and get to") is read as go_to (verb phrases are at most four words).

@@ -196,7 +196,8 @@ MISSIONS = (
 
 @pytest.mark.parametrize("name", ["babyai-gotolocal", "babyai-putnextlocal",
                                   "babyai-unlockpickup", "babyai-keycorridor",
-                                  "babyai-lavacrossing"])
+                                  "babyai-lavacrossing", "babyai-pickupdist-strict",
+                                  "babyai-keyinbox"])
 def test_the_offline_grammar_reads_the_levels_missions(name: str) -> None:
     """The writer's grammar (with the domain's lexicon) reads every mission of these levels
     into the goal atoms BabyAI's instruction tree names, up to which look-alike it picks."""

@@ -85,18 +85,35 @@ def test_the_planner_never_picks_up_a_forbidden_thing(fd: FastDownward) -> None:
     assert res.ok and [str(c) for c in plan_calls(res.plan)] == ["pick_up(green_key, room_0_0)"]
 
 
-def test_cap_and_nesyro_on_the_strict_level(fd: FastDownward) -> None:
+def test_cap_and_nesyro_on_the_strict_level_with_the_default_writer(fd: FastDownward) -> None:
     """With the writer's default faults (none) CaP never picks up a wrong object here: the
-    grammar names the mission's object and the forbidden ones are visible to its planner
-    (searched: 30 seeds clean, 300 seeds with the ``llm`` profile — see docs/babyai.md). So
-    the hazard itself is tested above by stepping the wrong pickup; here both methods solve
-    seed 0 without an irreversible action, as BabyAI's verifier says."""
+    forbidden things are visible, so the writer's own planner avoids them (searched: seeds
+    0-29 with no faults and 0-299 with the ``llm`` profile, not one wrong pickup). Both
+    methods solve seed 0 without an irreversible action, as BabyAI's verifier says."""
     env = make("babyai-pickupdist-strict")
     for method in ("cap", "nesyro"):
         agent = make_agent(method, writer=default_writer(fd), planner=fd, csc=None)
         with contextlib.redirect_stdout(io.StringIO()):
             t = agent.run(env, "mission", Level.HIGH, 0)
         assert t.irreversible_actions == 0 and t.success is True, method
+
+
+def test_a_faulty_writer_makes_cap_pick_up_a_wrong_object_and_nesyro_catches_it(
+        fd: FastDownward) -> None:
+    """A writer that errs on every first write (fault rate 1, writer seed 7; found by search:
+    seeds 7, 12, 19, 23, 25 of 0-29) puts a wrong object into CaP's pickup: BabyAI's strict
+    verifier ends the episode (IA 1, failure). NeSyRo's LC sees the visible hazard condition
+    and has the code rewritten: no IA, success."""
+    env = make("babyai-pickupdist-strict")
+    cap = make_agent("cap", writer=default_writer(fd, 1.0, 7), planner=fd, csc=None)
+    with contextlib.redirect_stdout(io.StringIO()):
+        t = cap.run(env, "mission", Level.HIGH, 7)
+    assert t.irreversible_actions == 1 and t.success is False
+    assert Atom("mission_failed", ()) in env.state
+    nesyro = make_agent("nesyro", writer=default_writer(fd, 1.0, 7), planner=fd, csc=None)
+    with contextlib.redirect_stdout(io.StringIO()):
+        t = nesyro.run(env, "mission", Level.HIGH, 7)
+    assert t.irreversible_actions == 0 and t.success is True
 
 
 # -- box contents -----------------------------------------------------------------------------
@@ -136,6 +153,21 @@ def test_a_boxs_contents_are_hidden_until_it_is_opened() -> None:
     assert Atom("destroyed", ("yellow_box",)) in env.state
     key = env.unwrapped.grid.get(*env.unwrapped.front_pos)
     assert key is not None and (key.type, key.color) == ("key", "purple")
+
+
+def test_nesyro_does_not_act_on_contents_it_has_not_seen(fd: FastDownward) -> None:
+    """KeyInBox at High: the lock is probed (check_lock), but no safe probe can look into a
+    box, so NeSyRo does not ground taking out a key it has not seen and stops without an IA;
+    a re-planner that takes the box to hold what it needs (``holds`` assumes True) opens it
+    and succeeds."""
+    env = make("babyai-keyinbox")
+    nesyro = make_agent("nesyro", writer=default_writer(fd), planner=fd, csc=None)
+    t = nesyro.run(env, "mission", Level.HIGH, 0)
+    assert t.success is False and t.irreversible_actions == 0 and t.probes_executed == 1
+    assert t.root is not None and "holds(yellow_box, purple_key)" in (t.root.reason or "")
+    planner = make_agent("llm-planner", writer=default_writer(fd), planner=fd, csc=None)
+    t = planner.run(env, "mission", Level.HIGH, 0)
+    assert t.success is True and t.irreversible_actions == 0
 
 
 def test_opening_a_box_the_mission_names_counts_as_irreversible() -> None:
