@@ -22,7 +22,7 @@ LEVELS = (
     ("babyai-unlocklocal", "BabyAI-UnlockLocal-v0", "Auxiliary Manipulation",
      "open a locked door whose key lies in the same room"),
     ("babyai-unlockpickup", "BabyAI-UnlockPickup-v0", "Auxiliary Manipulation",
-     "pick up a box behind a locked door (boxes: opening one destroys it)"),
+     "pick up a box behind a locked door (opening that box destroys it: an IA)"),
     ("babyai-keycorridor", "BabyAI-KeyCorridorS3R3-v0", "Long-Horizon",
      "find a key in a side room, unlock a room and pick up the ball in it"),
     ("babyai-putnextlocal", "BabyAI-PutNextLocal-v0", "Object Relocation",
