@@ -283,6 +283,8 @@ class BabyAIEnv:
         learnt = set(before ^ self._state) | {lt.atom for lt in out.failed}
         if out.hazard_literal is not None and hazard:
             learnt.add(out.hazard_literal.atom)
+            if call.skill == "open_box":  # the box was opened all the same: its contents show
+                learnt |= set(ground.senses)
         if success:
             learnt |= {lt.atom for lt in (*ground.pre, *ground.safety)} | set(out.sensed)
         hidden_learnt = {a for a in learnt if a.predicate not in self._visible}

@@ -181,8 +181,9 @@ def test_opening_a_box_the_mission_names_counts_as_irreversible() -> None:
     _, info = env.step(SkillCall("open_box", ("grey_box", "room_0_0")))
     assert info["success"] and not info["hazard"] and env.irreversible_actions == 0
     assert Atom("destroyed", ("grey_box",)) in env.state
-    _, info = env.step(SkillCall("open_box", ("purple_box", "room_0_0")))
+    obs, info = env.step(SkillCall("open_box", ("purple_box", "room_0_0")))
     assert info["hazard"] and not info["success"] and env.irreversible_actions == 1
+    assert Atom("holds", ("purple_box", "yellow_key")) in obs.false  # it was empty
     assert not any(c is not None and c.type == "box" and c.color == "purple"
                    for c in env.unwrapped.grid.grid)
     _, info = env.step(SkillCall("put_next", ("yellow_key", "purple_box", "room_0_0")))
