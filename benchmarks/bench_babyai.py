@@ -20,7 +20,7 @@ from collections import Counter
 
 from nesyro.domains.babyai import LEVELS
 from nesyro.envs.registry import make
-from nesyro.symbolic.pddl import plan_calls, planning_task
+from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward
 
 
@@ -32,13 +32,15 @@ def run_plans(name: str, seeds: range, level: str, fd: FastDownward) -> Counter[
         with contextlib.redirect_stdout(io.StringIO()):  # BabyAI prints its rejected samples
             env.reset(seed, {"level": level})
         try:
-            dom, prob = planning_task(env.domain, env.objects, env.full_knowledge(),
-                                      env.current_task.goal)
-            res = fd.solve(dom, prob)
-            if not res.ok:
+            plan = plan_goal(lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
+                             env.domain, env.objects, env.full_knowledge(),
+                             env.current_task.goal)  # an ordered mission stage by stage
+            if plan is None:
                 out["no plan"] += 1
                 continue
-            for call in plan_calls(res.plan):
+            for call in plan:
+                if env.success():
+                    break  # BabyAI ended the episode: the mission was met before the plan's end
                 _, info = env.step(call)
                 out["skills"] += 1
                 out["skill failed"] += 0 if info["success"] else 1

@@ -150,8 +150,8 @@ class Motion:
         """Walk to a cell satisfying ``goals``; the route is re-planned only when blocked."""
         for _ in range(64):
             path = self.route(goals, safe)
-            clearing = path is None and self.env.carrying is None
-            if path is None and clearing:
+            clearing = path is None
+            if clearing:
                 path = self.route(goals, safe, through=True)  # move what is in the way
             if path is None:
                 raise MotionFailed(f"no route to {what} over the cells seen")
@@ -160,7 +160,10 @@ class Motion:
                 self.face(c)
                 if clearing and self.cell(c) is not None and self.cell(c).type in (
                         "key", "ball", "box"):
-                    self._move_aside(c, set(path[k:]))
+                    if self.env.carrying is None:
+                        self._move_aside(c, set(path[k:]))
+                    else:
+                        self._clear_while_carrying(c, set(path[k:]))
                     blocked = True
                     break
                 if safe and not self.passable(c, True):
@@ -175,6 +178,28 @@ class Motion:
                 return
         raise MotionFailed(f"could not get to {what}")
 
+    def _clear_while_carrying(self, c: Cell, keep_clear: set[Cell]) -> None:
+        """Hands full and ``c`` (faced) blocked: put the carried thing down beside the robot,
+        move the blocker aside, and pick the carried thing up again."""
+        here = tuple(int(v) for v in self.env.agent_pos)
+        spot = next((n for n in self._neighbours(here) if n != c and n not in keep_clear
+                     and self.cell(n) is None and self.map.seen[n]), None)
+        if spot is None:
+            raise MotionFailed("no room to put down what is carried and clear the way")
+        carried = self.env.carrying
+        self.face(spot)
+        self._spend()
+        self.act(DROP)
+        if self.env.carrying is not None:
+            raise MotionFailed("could not put down what is carried")
+        self.face(c)
+        self._move_aside(c, keep_clear | {spot})
+        self.face(spot)
+        self._spend()
+        self.act(PICKUP)
+        if self.env.carrying is not carried:
+            raise MotionFailed("could not take up again what was carried")
+
     def _move_aside(self, c: Cell, keep_clear: set[Cell]) -> None:
         """Pick up the thing at ``c`` (faced) and put it down beside the robot, off the route."""
         self._spend()
@@ -182,12 +207,32 @@ class Motion:
         if self.env.carrying is None:
             raise MotionFailed("could not move what is in the way")
         here = tuple(int(v) for v in self.env.agent_pos)
-        free = [n for n in self._neighbours(here) if n not in keep_clear
+        if not self._free_beside(here, keep_clear):
+            # Nowhere beside the robot (a gap in a wall): carry it one cell on, put it down
+            # beside that cell, and step back.
+            beyond = self._free_beside(c, keep_clear | {here})
+            if beyond:
+                self.face(c)
+                self._spend()
+                self.act(FORWARD)
+                if tuple(int(v) for v in self.env.agent_pos) == c:
+                    self._put_down(beyond)
+                    self.face(here)
+                    self._spend()
+                    self.act(FORWARD)
+                    return
+        free = self._free_beside(here, keep_clear)
+        self._put_down(free or [c])  # put back only if nowhere else is free
+
+    def _free_beside(self, here: Cell, keep_clear: set[Cell]) -> list[Cell]:
+        return [n for n in self._neighbours(here) if n not in keep_clear
                 and self.cell(n) is None and self.map.seen[n]]
-        # Not in front of a door if it can be helped; put back only if nowhere else is free.
+
+    def _put_down(self, free: list[Cell]) -> None:
+        """Drop the carried thing on one of ``free`` (beside the robot), not in front of a door
+        if that can be helped."""
         spot = next((n for n in free if all(self.cell(m) is None or self.cell(m).type != "door"
-                                            for m in self._neighbours(n))),
-                    free[0] if free else c)
+                                            for m in self._neighbours(n))), free[0])
         self.face(spot)
         self._spend()
         self.act(DROP)
