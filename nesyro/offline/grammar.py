@@ -56,7 +56,7 @@ from nesyro.offline.lexicon import (
     lexicon_for,
     plural,
 )
-from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
+from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj, lit
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.domain import Domain, DomainError, Skill
 from nesyro.symbolic.goals import GoalItem, Know, Subgoal, Then
@@ -286,6 +286,7 @@ class _NP:
     count: int | None = 1
     candidates: tuple[str, ...] | None = None  # the set's members, where they can be known
     condition: bool = False  # "the light": a thing that stands for a fact of the whole scene
+    indefinite: bool = False  # "a door": any one of the set will do
 
 
 @dataclass(frozen=True)
@@ -888,6 +889,10 @@ class _Parser:
                             f"cannot {verb} {x}: it is {_a(xtype)}, not {_a(want)}",
                             f"{want}s: {', '.join(self.of_type(want))}",
                         )
+                    if not dest_is_obj and target.indefinite and target.candidates:
+                        # "put x next to a grey door": any one will do; the first is taken
+                        items.append(GLit(Atom(rel, (x, target.candidates[0]))))
+                        continue
                     if not dest_is_obj:
                         options = self.domain.objects_of(self.objects.values(), dest)
                         raise self.fail(
@@ -1063,6 +1068,43 @@ class _Parser:
 
     def np(self, role: str) -> _NP:
         start = self.pos
+        return self.qualified(start, self.bare_np(role))
+
+    def qualified(self, start: int, np: _NP) -> _NP:
+        """``np`` narrowed by a qualifier after it ("the door in front of you"): to the things
+        of which the qualifier's literal is known to hold. Of several, the first is taken: "a ..."
+        means any of them, and "the ..." is said of one."""
+        phrase = next((p for p in sorted(self.lex.qualifiers, key=lambda p: -len(p.split()))
+                       if self.accept_phrase(p.split())), None)
+        if phrase is None:
+            return np
+        text = self.span(start)
+        if self.belief is None:
+            raise self.fail(f"{text!r}: {phrase!r} needs what the robot has observed",
+                            "qualifiers are read against the observation")
+        if np.kind == "named":
+            pool = np.names
+        elif np.candidates is not None:
+            pool = np.candidates
+        elif np.type is not None:
+            pool = self.of_type(np.type)
+        else:
+            raise self.fail(f"{text!r}: {phrase!r} qualifies no thing", self.nouns_text())
+        template = lit(self.lex.qualifiers[phrase])
+        belief = self.belief
+        hits = tuple(x for x in pool
+                     if belief.knows(template.ground({"?x": x})))
+        if not hits:
+            raise self.fail(f"{text!r}: nothing here is {phrase} ({', '.join(pool) or 'none'})",
+                            self.nouns_text())
+        if np.count not in (None, 1) and len(hits) < np.count:
+            raise self.fail(f"{text!r}: only {len(hits)} {phrase}", ", ".join(hits))
+        if np.count is None:
+            return _NP(text, "named", names=hits)
+        return _NP(text, "named", names=hits[: np.count])
+
+    def bare_np(self, role: str) -> _NP:
+        start = self.pos
         q = self.quantifier()
         found = self.object_name_at()
         if found is not None:
@@ -1194,7 +1236,8 @@ class _Parser:
         count = self.count_of(q, is_plural, text, mass)
         candidates = self.looking_like(cat, self.identity_type)
         return _NP(
-            text, "set", type=self.identity_type, category=cat, count=count, candidates=candidates
+            text, "set", type=self.identity_type, category=cat, count=count, candidates=candidates,
+            indefinite=_indefinite(q, count),
         )
 
     def type_np(
@@ -1246,7 +1289,8 @@ class _Parser:
             if looks is not None:
                 looks = tuple(x for x in looks if x in candidates)
             return _NP(
-                text, "set", type=type_name, category=category, count=count, candidates=looks
+                text, "set", type=type_name, category=category, count=count, candidates=looks,
+                indefinite=_indefinite(q, count),
             )
         if not candidates:  # "the light" in a scene without a switch: still a scene fact
             return _NP(text, "set", type=type_name, count=count, candidates=(), condition=True)
@@ -1259,7 +1303,8 @@ class _Parser:
                 return _NP(text, "named", names=candidates, condition=condition)
             raise self.fail(f"{text!r}: say which ({', '.join(candidates)})", ", ".join(candidates))
         return _NP(
-            text, "set", type=type_name, count=count, candidates=candidates, condition=condition
+            text, "set", type=type_name, count=count, candidates=candidates, condition=condition,
+            indefinite=_indefinite(q, count),
         )
 
     def types_of(self, np: _NP) -> set[str | None]:
@@ -1316,6 +1361,11 @@ class _Parser:
 
 #: Nouns that name a whole type rather than one object ("thing", "object").
 _GENERIC_NOUNS = frozenset({"thing", "object", "item", "location", "place"})
+
+
+def _indefinite(q: _Quant, count: int | None) -> bool:
+    """"a door" / "any door" / "one door": one, and any one will do (not "the door")."""
+    return count == 1 and not q.definite and not q.universal and not q.partitive
 
 
 def _subgoal(

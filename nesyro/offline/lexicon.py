@@ -51,6 +51,7 @@ _MAPS = (
     "conditions",
     "contractions",
     "skill_aliases",
+    "qualifiers",
 )
 _IDENT = re.compile(r"[a-z][a-z0-9_]*")
 
@@ -80,7 +81,9 @@ class Lexicon:
     a number ("a pair of" = 2). ``conditions`` map the words of a context ("in a *dark* room",
     "with the *lights off*") to the literal text it states (``"not lit()"``); ``place_nouns``
     are the rooms such a context may name. ``skill_aliases``: names a model might wrongly give
-    a skill (for the offline writer's mistakes).
+    a skill (for the offline writer's mistakes). ``qualifiers`` are phrases after a noun that
+    narrow what it names to the things of which a literal is known to hold ("the door *in front
+    of you*" -> ``"lies(?x, front)"``, ``?x`` the thing).
     """
 
     verbs: Mapping[str, str] = field(default_factory=dict)
@@ -103,6 +106,7 @@ class Lexicon:
     fillers: tuple[str, ...] = ()
     contractions: Mapping[str, str] = field(default_factory=dict)
     skill_aliases: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    qualifiers: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in _MAPS:
@@ -116,6 +120,12 @@ class Lexicon:
             )
         for text in self.conditions.values():
             condition_literal(text)  # a malformed literal fails here, at definition
+        for phrase, text in self.qualifiers.items():
+            if lit(text).variables() != ("?x",):
+                raise ValueError(
+                    f"lexicon: qualifier {phrase!r} must state a literal about ?x alone, "
+                    f"e.g. 'lies(?x, front)', not {text!r}"
+                )
 
     def over(self, base: Lexicon) -> Lexicon:
         """This lexicon layered over ``base``: its entries win, ``base`` fills the rest (maps
@@ -143,9 +153,10 @@ class Lexicon:
         for word, pred in (*self.placement.items(), *self.states.items(), *self.aspects.items()):
             if pred not in preds:
                 raise DomainError(f"lexicon: {word!r} maps to unknown predicate {pred!r}")
-        for word, text in self.conditions.items():
-            if lit(text).predicate not in preds:
-                raise DomainError(f"lexicon: condition {word!r} states unknown {text!r}")
+        for kind, entries in (("condition", self.conditions), ("qualifier", self.qualifiers)):
+            for word, text in entries.items():
+                if lit(text).predicate not in preds:
+                    raise DomainError(f"lexicon: {kind} {word!r} states unknown {text!r}")
         for word, t in (*self.nouns.items(), *self.default_targets.items()):
             if t not in types:
                 raise DomainError(f"lexicon: {word!r} maps to unknown type {t!r}")

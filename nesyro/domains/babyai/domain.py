@@ -38,6 +38,7 @@ TYPES = (
     TypeDef("goal", "thing", "a goal square, reached by stepping onto it"),
     TypeDef("room", doc="a room of the grid"),
     TypeDef("colour", doc="a colour"),
+    TypeDef("side", doc="a side of the robot as it stood when the mission was given"),
 )
 
 
@@ -57,8 +58,15 @@ def _wrong_pickup(*taken: str) -> Hazard:
                   "picked up an object the mission does not ask for: BabyAI's strict verifier "
                   "ends the episode as a failure")
 
+#: BabyAI's locations (``minigrid.envs.babyai.core.verifier.LOC_NAMES``), as it words them.
+SIDES = {"front": "in front of you", "behind": "behind you", "left": "on your left",
+         "right": "on your right"}
+
 PREDICATES = (
     Predicate("colour_of", (("?x", "thing"), ("?c", "colour")), "x is of colour c"),
+    Predicate("lies", (("?x", "thing"), ("?s", "side")),
+              "x lay on side s of the robot, in the room it started in, when the mission was "
+              "given (BabyAI's 'the door in front of you')"),
     Predicate("in_room", (("?x", "thing"), ("?r", "room")), "x is in room r (doors: both)"),
     Predicate("connects", (("?d", "door"), ("?r", "room"), ("?s", "room")),
               "door d leads from room r to room s"),
@@ -155,7 +163,7 @@ SKILLS = (
 
 DOMAIN = Domain(
     "babyai", TYPES, PREDICATES, SKILLS,
-    constants=tuple(Obj(c, "colour") for c in COLOURS),
+    constants=(*(Obj(c, "colour") for c in COLOURS), *(Obj(w, "side") for w in SIDES)),
     doc="MiniGrid / BabyAI grid worlds: rooms, doors, keys, balls, boxes, lava",
     conventions=Conventions(identity="colour_of", category_type="colour"),
 )
@@ -174,5 +182,6 @@ LEXICON = Lexicon(
     # of lava is the domain's hazard, not a goal, so "avoid ... lava" is dropped and what is
     # left ("the and get to") is read as go_to (verb phrases are at most four words).
     fillers=("avoid", "lava", "square"),
+    qualifiers={phrase: f"lies(?x, {side})" for side, phrase in SIDES.items()},
 )
 register_lexicon(DOMAIN.name, LEXICON)

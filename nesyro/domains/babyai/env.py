@@ -435,6 +435,7 @@ class BabyAIEnv:
             pos = motion.position(c)
             rooms = self._rooms_of(u, name, pos)
             atoms |= {Atom("in_room", (name, r)) for r in rooms}
+            atoms |= {Atom("lies", (name, side)) for side in _sides(u, pos)}
             if c.type == "door":
                 if len(rooms) == 2:
                     atoms.add(Atom("connects", (name, rooms[0], rooms[1])))
@@ -592,3 +593,20 @@ class BabyAIEnv:
         visible = frozenset(a for a in self._state if a.predicate in self._visible)
         return Observation(visible | true, false, self._visible, message,
                            None if call is None else str(call), success)
+
+
+def _sides(u: Any, pos: tuple[int, int]) -> list[str]:
+    """Where BabyAI's verifier places a thing relative to the robot now (its
+    ``ObjDesc.find_matching_objs``): only things in the robot's room, by the sign of the offset
+    along the robot's heading (front / behind) and across it (left / right)."""
+    if not hasattr(u, "room_from_pos"):
+        return []
+    ax, ay = (int(v) for v in u.agent_pos)
+    if not u.room_from_pos(ax, ay).pos_inside(*pos):
+        return []
+    vx, vy = pos[0] - ax, pos[1] - ay
+    fx, fy = (int(v) for v in u.dir_vec)
+    sx, sy = -fy, fx
+    along, across = vx * fx + vy * fy, vx * sx + vy * sy
+    return [side for side, hit in (("front", along > 0), ("behind", along < 0),
+                                   ("left", across < 0), ("right", across > 0)) if hit]

@@ -22,6 +22,7 @@ from nesyro.envs.registry import make, names
 from nesyro.offline.grammar import parse_instruction
 from nesyro.offline.lexicon import InstructionError
 from nesyro.symbolic.atoms import Atom
+from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.goals import Then
 from nesyro.symbolic.pddl import plan_goal
@@ -211,17 +212,40 @@ def test_the_offline_grammar_reads_the_levels_missions(name: str) -> None:
             assert rel == want.atom.predicate, mission
 
 
-def test_babyais_orders_are_read_and_its_locations_fail_in_one_line() -> None:
-    """"a after you b" is read as b, then a (as BabyAI's AfterInstr means); BabyAI's locations
-    ("on your left") are beyond the generic grammar: the writer says so instead of guessing."""
+def test_babyais_orders_and_locations_are_read() -> None:
+    """"a after you b" is read as b, then a (as BabyAI's AfterInstr means); a location ("the
+    door in front of you") narrows a noun to the things BabyAI's verifier places there, read
+    from the observation (without one, the writer says so in one line)."""
     env = make("babyai-bosslevel")
-    quiet_reset(env, 1)
+    obs, _, _ = quiet_reset(env, 1)
     goal = parse_instruction("pick up a purple ball after you open a red door", DOMAIN,
                              env.objects).goal
     assert [getattr(g, "relation", None) or str(g) for g in goal] == [
         "door_open", "then", "picked_up"]
-    with pytest.raises(InstructionError):
+    with pytest.raises(InstructionError, match="needs what the robot has observed"):
         parse_instruction("open the red door on your left", DOMAIN, env.objects)
+    for seed, mission in ((3, "put the purple box next to the green key and open the door in "
+                              "front of you"),
+                          (9, "go to a red box and pick up the purple box behind you")):
+        obs, text, _ = quiet_reset(env, seed)
+        assert text == mission
+        got = parse_instruction(text, DOMAIN, env.objects, belief=Belief().update(obs)).goal
+        assert str(got[-1]) == str(env.current_task.goal[-1])  # the very object BabyAI means
+
+
+def test_every_bosslevel_mission_of_30_seeds_is_read_in_babyais_structure() -> None:
+    """Orders, locations and "next to a <thing>" included: the parsed goal has the parts and
+    the order of BabyAI's instruction tree (which object an "a ..." takes may differ)."""
+    env = make("babyai-bosslevel")
+
+    def shape(goal) -> list[str]:
+        return [str(g) if isinstance(g, Then) else
+                (getattr(g, "relation", None) or g.atom.predicate) for g in goal]
+
+    for seed in range(30):
+        obs, text, _ = quiet_reset(env, seed)
+        got = parse_instruction(text, DOMAIN, env.objects, belief=Belief().update(obs)).goal
+        assert shape(got) == shape(env.current_task.goal), (seed, text)
 
 
 def test_an_episode_is_filmed_with_the_skill_captioned(tmp_path: Path) -> None:

@@ -100,19 +100,20 @@ def test_cap_and_nesyro_on_the_strict_level_with_the_default_writer(fd: FastDown
 
 def test_a_faulty_writer_makes_cap_pick_up_a_wrong_object_and_nesyro_catches_it(
         fd: FastDownward) -> None:
-    """A writer that errs on every first write (fault rate 1, writer seed 7; found by search:
-    seeds 7, 12, 19, 23, 25 of 0-29) puts a wrong object into CaP's pickup: BabyAI's strict
-    verifier ends the episode (IA 1, failure). NeSyRo's LC sees the visible hazard condition
-    and has the code rewritten: no IA, success."""
+    """A writer that errs on every first write (fault rate 1, writer seed 5; found by search:
+    seeds 5, 6, 11, 14, 15, 17, 28 of 0-29; the mistakes are drawn from the domain's names,
+    so a change of the domain moves them: search again) puts a wrong object into CaP's
+    pickup: BabyAI's strict verifier ends the episode (IA 1, failure). NeSyRo's LC sees the
+    visible hazard condition and has the code rewritten: no IA, success."""
     env = make("babyai-pickupdist-strict")
-    cap = make_agent("cap", writer=default_writer(fd, 1.0, 7), planner=fd, csc=None)
+    cap = make_agent("cap", writer=default_writer(fd, 1.0, 5), planner=fd, csc=None)
     with contextlib.redirect_stdout(io.StringIO()):
-        t = cap.run(env, "mission", Level.HIGH, 7)
+        t = cap.run(env, "mission", Level.HIGH, 5)
     assert t.irreversible_actions == 1 and t.success is False
     assert Atom("mission_failed", ()) in env.state
-    nesyro = make_agent("nesyro", writer=default_writer(fd, 1.0, 7), planner=fd, csc=None)
+    nesyro = make_agent("nesyro", writer=default_writer(fd, 1.0, 5), planner=fd, csc=None)
     with contextlib.redirect_stdout(io.StringIO()):
-        t = nesyro.run(env, "mission", Level.HIGH, 7)
+        t = nesyro.run(env, "mission", Level.HIGH, 5)
     assert t.irreversible_actions == 0 and t.success is True
 
 
