@@ -74,12 +74,12 @@ def test_bosslevel_conforms_with_ordered_missions(fd: FastDownward) -> None:
     """BossLevel's orders are goal stages: seed 29 asks "open the grey door after you go to the
     grey key and open a door", seed 34 "pick up a ball, then open a door" (the door opened on
     the way to the ball must be opened again after the pickup). Both reach BabyAI's success
-    only because the stages are planned in order and renewed; seeds 1-3 have no order."""
+    only because the stages are planned in order and renewed; seed 0 ("... after you ...")
+    also needs a route cleared while the hands are full."""
     with contextlib.redirect_stdout(io.StringIO()):
         check_env(make("babyai-bosslevel"),
                   lambda d, p: r.plan if (r := fd.solve(d, p)).ok else None,
-                  seeds=(1, 2, 3, 29, 34), levels=(Level.COMPLETE, Level.HIGH),
-                  absent_ok=ABSENT_OK)
+                  seeds=(0, 1, 2, 29, 34), absent_ok=ABSENT_OK)
 
 
 def test_an_unordered_plan_fails_babyais_verifier_where_the_staged_one_passes(
@@ -157,8 +157,8 @@ def test_a_locked_door_does_not_open_and_check_lock_reveals_it() -> None:
 def test_the_motion_layer_never_raises(name: str, fd: FastDownward) -> None:
     """20 seeds per level here, at High (a raise fails the test); 200 in
     benchmarks/bench_babyai.py. Full-knowledge plans succeed on every simple level; on the
-    lava level a plan exists only where the first view's route is safe, and BossLevel's
-    ordered missions may be met out of order."""
+    lava level a plan exists only where the first view's route is safe (13 of these 20), and
+    on BossLevel at High a route planned through unseen cells may be blocked (18 of 20)."""
     env = make(name)
     solved = 0
     for seed in range(20):
@@ -168,7 +168,7 @@ def test_the_motion_layer_never_raises(name: str, fd: FastDownward) -> None:
             _, info = env.step(call)
             assert "success" in info
         solved += env.success()
-    assert solved >= (10 if name in ("babyai-bosslevel", "babyai-lavacrossing") else 20)
+    assert solved >= {"babyai-bosslevel": 17, "babyai-lavacrossing": 10}.get(name, 20)
 
 
 def test_cap_walks_into_lava_and_nesyro_explores_first(fd: FastDownward) -> None:
