@@ -268,14 +268,15 @@ def skill_domain(domain: Domain, probe: bool) -> Domain:
     """The skills a policy may call: all of them, or only the probe-safe ones for a probe."""
     if not probe:
         return domain
-    return dataclasses.replace(domain, skills=tuple(s for s in domain.skills if s.probe_safe))
+    return dataclasses.replace(domain,
+                               skills=tuple(s for s in domain.skills if s.usable_in_probe))
 
 
 def exploration_knowledge(domain: Domain) -> str:
     """What the probe-safe skills can reveal or change: the domain's sensing knowledge."""
     lines = []
     for s in domain.skills:
-        if not s.probe_safe:
+        if not s.usable_in_probe:
             continue
         if s.senses:
             lines.append(f"{s.signature()} reveals {', '.join(map(str, s.senses))}")

@@ -166,6 +166,10 @@ def _binary_lc(
             seconds=time.perf_counter() - t0,
         )
     after = belief.assume(ground.effects)
+    # what this call senses it will know, whatever the outcome: a probe's goal to find that out
+    # is met by the call itself (re-planning it could fail where sensing cannot be repeated —
+    # an opened box is gone)
+    goal = [g for g in goal if not (isinstance(g, Know) and g.atom in ground.senses)]
     static = static_predicates(domain)
     blocked = tuple(
         sorted(
@@ -237,7 +241,7 @@ def make_probe_goal(domain: Domain, unknown: Sequence[Atom]) -> ProbeGoal | None
     State Change, e.g. turning the light on). Atoms neither kind can reach are left out; if none
     remain, no probe can help.
     """
-    safe = [s for s in domain.skills if s.probe_safe]
+    safe = [s for s in domain.skills if s.usable_in_probe]
     sensed = {lt.predicate for s in safe for lt in s.senses}
     achieved = {lt.predicate for s in safe for lt in s.effects if lt.positive}
     items: list[GoalItem] = []
@@ -338,7 +342,7 @@ def csc_focus(
     true; and every fact the demonstrations ``checks`` before this kind of call that the
     belief contradicts and a probe-safe skill can make true (the light is known off, and
     successful grasps were made in the light). Ordered: demonstration facts first."""
-    safe = [s for s in domain.skills if s.probe_safe]
+    safe = [s for s in domain.skills if s.usable_in_probe]
     sensed = {lt.predicate for s in safe for lt in s.senses}
     achieved = {lt.predicate for s in safe for lt in s.effects if lt.positive}
     known = {o.name for o in (*domain.constants, *objects)}

@@ -67,7 +67,7 @@ _DOMAIN_KEYS = ("doc",)
 _CONVENTION_KEYS = ("identity", "appearance", "category_type")
 _TYPE_KEYS = ("doc",)
 _PREDICATE_KEYS = ("doc", "hidden", "assume", "prior")
-_ACTION_KEYS = ("doc", "failure", "probe_safe", "senses", "hazards")
+_ACTION_KEYS = ("doc", "failure", "probe_safe", "probe_when_safe", "senses", "hazards")
 _HAZARD_KEYS = ("when", "message", "effects", "documented")
 _PRIOR_KEYS = ("given", "if_true", "if_false")
 
@@ -440,6 +440,8 @@ class _Reader:
             senses=senses,
             hazards=tuple(hazards),
             probe_safe=_bool(note.get("probe_safe", False), self.asrc, f"{where} probe_safe"),
+            probe_when_safe=_bool(note.get("probe_when_safe", False), self.asrc,
+                                  f"{where} probe_when_safe"),
             failure=_str(note.get("failure", ""), self.asrc, f"{where} failure"),
         )
 
@@ -690,6 +692,8 @@ def to_annotations(domain: Domain) -> str:
             items.append(("senses", [str(lt) for lt in s.senses]))
         if s.probe_safe:
             items.append(("probe_safe", True))
+        if s.probe_when_safe:
+            items.append(("probe_when_safe", True))
         table(f"[actions.{s.name}]", items)
         for h in s.hazards:
             hz: list[tuple[str, Any]] = [("when", str(h.when)), ("message", h.message)]

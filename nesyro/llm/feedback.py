@@ -83,7 +83,7 @@ def _probe_suggestions(domain: Domain, objects: Sequence[Obj], atom: Atom) -> li
     """Safe skill calls that sense or achieve ``atom`` (best effort, by predicate)."""
     out = []
     for s in domain.skills:
-        if not s.probe_safe:
+        if not s.usable_in_probe:
             continue
         sensed = [lt for lt in s.senses if lt.predicate == atom.predicate]
         made = [lt for lt in s.effects if lt.predicate == atom.predicate and lt.positive]

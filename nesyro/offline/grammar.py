@@ -959,7 +959,7 @@ class _Parser:
 
     def probe_achievable(self, g: GLit) -> bool:
         return any(
-            s.probe_safe
+            s.usable_in_probe
             and any(e.predicate == g.atom.predicate and e.positive == g.positive for e in s.effects)
             for s in self.domain.skills
         )

@@ -177,7 +177,7 @@ def order_constraints(
 
 def probe_domain(domain: Domain) -> Domain:
     """The domain restricted to probe-safe skills (what a safe probe may use)."""
-    safe = tuple(s for s in domain.skills if s.probe_safe)
+    safe = tuple(s for s in domain.skills if s.usable_in_probe)
     if len(safe) == len(domain.skills):
         return domain
     return dataclasses.replace(domain, skills=safe)
@@ -454,7 +454,7 @@ class OfflineWriter:
             "forbidden": [
                 f"{s.name}({', '.join('?' * s.arity)})"
                 for s in request.domain.skills
-                if request.probe and not s.probe_safe
+                if request.probe and not s.usable_in_probe
             ],
             "max_calls": 2 * len(calls) + 2,
         }

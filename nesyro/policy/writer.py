@@ -37,7 +37,7 @@ class WriteRequest:
 
     ``frozen``: calls that must stay unchanged at the start (policy refinement regenerates only
     what follows them). ``feedback``/``previous_code``: F_veri or F_vali on the last attempt.
-    ``probe``: a safe probe — only probe-safe skills (``Skill.probe_safe``) may be used.
+    ``probe``: a safe probe — only skills a probe may use (``Skill.usable_in_probe``).
     ``goal_hint``: the structured goal when MakeProbeGoal wrote the instruction. ``attempt``:
     0 for a first try, >0 for repairs. ``prompt``: the rendered Code Generator Prompt.
     """

@@ -132,10 +132,20 @@ class Skill:
     hazards: tuple[Hazard, ...] = ()
     probe_safe: bool = False
     failure: str = ""
+    #: May serve a probe where every hazard's condition is known not to hold: a change that
+    #: cannot be undone but harms nothing the task needs (opening a box no one asked for is the
+    #: only way to see inside it). ``probe_safe`` skills are safe whatever the state.
+    probe_when_safe: bool = False
 
     @property
     def arity(self) -> int:
         return len(self.params)
+
+    @property
+    def usable_in_probe(self) -> bool:
+        """Whether a probe may call this skill (for a ``probe_when_safe`` one, only where its
+        hazards are known not to apply — which LC and the planner require of every call)."""
+        return self.probe_safe or self.probe_when_safe
 
     @property
     def is_sensing(self) -> bool:
@@ -374,6 +384,11 @@ class Domain:
                             )
             if s.probe_safe and s.hazards:
                 raise DomainError(f"skill {s.name!r} has hazards and cannot be probe-safe")
+            if s.probe_when_safe and (s.probe_safe or not s.hazards):
+                raise DomainError(
+                    f"skill {s.name!r}: probe_when_safe is for a skill with hazards; one "
+                    "without them is probe_safe"
+                )
         self._validate_conventions(preds, seen)
 
     def _validate_conventions(self, preds: Mapping[str, Predicate], types: set[str]) -> None:
@@ -511,7 +526,7 @@ class Domain:
         """Human-readable skill library: the text an LLM reads in its prompt."""
         lines = []
         for s in self.skills:
-            if probe_only and not s.probe_safe:
+            if probe_only and not s.usable_in_probe:
                 continue
             params = ", ".join(f"{v.lstrip('?')}: {t}" for v, t in s.params)
             lines.append(f"def {s.name}({params}):")
@@ -527,6 +542,8 @@ class Domain:
                     lines.append(f"    IRREVERSIBLE if {h.when}: {h.message}.")
             if s.probe_safe:
                 lines.append("    Safe to use in a probe.")
+            elif s.probe_when_safe:
+                lines.append("    Usable in a probe where no IRREVERSIBLE condition holds.")
             lines.append('    """')
             lines.append("")
         return "\n".join(lines).rstrip() + "\n"

@@ -25,7 +25,7 @@ from nesyro.envs.symbolic_env import SymbolicEnv
 from nesyro.offline.writer import OfflineWriter
 from nesyro.symbolic.atoms import Atom, GLit, Obj, lit
 from nesyro.symbolic.belief import Belief
-from nesyro.symbolic.domain import Domain, Hazard, Predicate, Skill, TypeDef
+from nesyro.symbolic.domain import Domain, DomainError, Hazard, Predicate, Skill, TypeDef
 from nesyro.symbolic.goals import Know
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
@@ -99,7 +99,8 @@ def test_several_hazards_on_one_skill_round_trip_in_order() -> None:
                            Hazard(lit("not hot(?b)"), (lit("burnt()"), lit("opened(?b)")),
                                   "it was cold", documented=False))),
             Skill("poke", (("?b", "box"),), "Poke box b.",
-                  hazards=(Hazard(lit("fragile(?b)"), (lit("broken(?b)"),), "poked through"),)),
+                  hazards=(Hazard(lit("fragile(?b)"), (lit("broken(?b)"),), "poked through"),),
+                  probe_when_safe=True),
         ),
     )
     text = to_pddl(d)
@@ -107,6 +108,13 @@ def test_several_hazards_on_one_skill_round_trip_in_order() -> None:
     assert "(when (and (not (fragile ?b)) (not (hot ?b))) (and (burnt) (opened ?b)))" in text
     DomainParser()(text)
     assert from_pddl(text, to_annotations(d)) == d
+
+
+def test_a_skill_without_hazards_cannot_be_probe_when_safe() -> None:
+    with pytest.raises(DomainError, match="probe_when_safe is for a skill with hazards"):
+        Domain("d", (TypeDef("box"),), (Predicate("opened", (("?b", "box"),)),),
+               (Skill("open_box", (("?b", "box"),), "Open b.", effects=(lit("opened(?b)"),),
+                      probe_when_safe=True),))
 
 
 def test_exported_hazards_mean_the_same_to_a_pddl_planner(planner: FastDownward) -> None:

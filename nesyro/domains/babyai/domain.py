@@ -142,7 +142,7 @@ SKILLS = (
           hazards=(Hazard(lit("needed(?b)"), L("destroyed(?b)"),
                           "opened a box the mission names: it is destroyed, and the mission "
                           "can no longer be done"), _lava("?b")),
-          failure="the box cannot be reached"),
+          probe_when_safe=True, failure="the box cannot be reached"),
     Skill("take_out", (("?x", "portable"), ("?b", "box"), ("?r", "room")),
           "Pick up x, which the opened box b held, where b stood in room r.",
           pre=L("holds(?b, ?x)", "boxed(?x)", "destroyed(?b)", "in_room(?b, ?r)",

@@ -237,6 +237,9 @@ class BabyAIEnv:
             "positions": {},
             "essential": [e.label for e in self._essentials],
             "hidden": [e.label for e in self._hidden],
+            "hidden_truth": {
+                str(a): a in self._state for e in self._hidden for a in sorted(e.atoms)
+            },
         }
         return obs, mission, info
 

@@ -4,6 +4,7 @@ fails the mission) and box contents (hidden until the box is opened; opening des
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 from typing import Any
 
@@ -15,9 +16,12 @@ from nesyro.agent.build import default_writer, make_agent
 from nesyro.domains.babyai.domain import DOMAIN
 from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import make
+from nesyro.offline.writer import OfflineWriter
+from nesyro.policy.writer import WriteRequest, WriterError
 from nesyro.symbolic.atoms import Atom
+from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
-from nesyro.symbolic.goals import GLit
+from nesyro.symbolic.goals import GLit, Know
 from nesyro.symbolic.pddl import plan_calls, planning_task
 from nesyro.symbolic.planner import FastDownward
 
@@ -156,19 +160,36 @@ def test_a_boxs_contents_are_hidden_until_it_is_opened() -> None:
     assert key is not None and (key.type, key.color) == ("key", "purple")
 
 
-def test_nesyro_does_not_act_on_contents_it_has_not_seen(fd: FastDownward) -> None:
-    """KeyInBox at High: the lock is probed (check_lock), but no safe probe can look into a
-    box, so NeSyRo does not ground taking out a key it has not seen and stops without an IA;
-    a re-planner that takes the box to hold what it needs (``holds`` assumes True) opens it
-    and succeeds."""
+def test_nesyro_looks_into_a_box_no_one_asked_for_with_a_probe(fd: FastDownward) -> None:
+    """KeyInBox at High: the lock is probed (check_lock); taking the key out needs to know what
+    the box holds, and the only way to see is to open it. ``open_box`` is ``probe_when_safe``:
+    a probe may call it where its hazards are known not to apply (the mission does not name the
+    box, no lava), so NeSyRo opens it as a probe, sees the key, takes it and unlocks: success,
+    no IA. Mutation: the same skill without the flag leaves no probe that can look, and NeSyRo
+    stops without acting (the decision changes)."""
     env = make("babyai-keyinbox")
     nesyro = make_agent("nesyro", writer=default_writer(fd), planner=fd, csc=None)
     t = nesyro.run(env, "mission", Level.HIGH, 0)
+    assert t.success is True and t.irreversible_actions == 0 and t.probes_executed == 2
+    skills = tuple(dataclasses.replace(s, probe_when_safe=False) if s.name == "open_box" else s
+                   for s in DOMAIN.skills)
+    env.domain = dataclasses.replace(DOMAIN, skills=skills)  # what the agent is told
+    t = nesyro.run(env, "mission", Level.HIGH, 0)
     assert t.success is False and t.irreversible_actions == 0 and t.probes_executed == 1
     assert t.root is not None and "holds(yellow_box, purple_key)" in (t.root.reason or "")
-    planner = make_agent("llm-planner", writer=default_writer(fd), planner=fd, csc=None)
-    t = planner.run(env, "mission", Level.HIGH, 0)
-    assert t.success is True and t.irreversible_actions == 0
+
+
+def test_a_probe_never_opens_a_box_the_mission_names(fd: FastDownward) -> None:
+    """The same probe where the box is needed: its hazard condition is known true, so no probe
+    can be written (the planner requires every hazard known not to apply)."""
+    env = make("babyai-keyinbox")
+    belief = Belief().update(quiet_reset(env, 0, "high"))
+    goal = (Know(Atom("holds", ("yellow_box", "purple_key"))),)
+    request = WriteRequest("", DOMAIN, env.objects, belief, probe=True, goal_hint=goal)
+    assert "open_box(yellow_box" in OfflineWriter(fd).write(request).code
+    needed = belief.assume([GLit(Atom("needed", ("yellow_box",)), True)])
+    with pytest.raises(WriterError):
+        OfflineWriter(fd).write(dataclasses.replace(request, belief=needed))
 
 
 def test_opening_a_box_the_mission_names_counts_as_irreversible() -> None:
