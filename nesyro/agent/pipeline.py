@@ -41,6 +41,7 @@ from nesyro.agent.validation import (
     lc_accepts,
     logic_confidence,
     make_probe_goal,
+    reachable_part,
     relevant_unknowns,
     spec_goal,
 )
@@ -262,6 +263,18 @@ class NeSyRo:
             run.probes_used += 1
             child = self.ground(run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1)
             node.probes.append((n, child))
+            part = None
+            if child.status != PolicyStatus.GROUNDED and run.probes_used < self.config.max_probes:
+                # Not all of it can be found out from here: find out what can, then look again
+                with run.trace.costs.timed("planner"):
+                    part = reachable_part(run.env.domain, run.objects, belief_n, probe_goal,
+                                          self.planner)
+                run.trace.costs.planner_calls += len(probe_goal.items)
+            if part is not None:
+                run.probes_used += 1
+                probe_goal = part
+                child = self.ground(run, part.text, part.items, probe=True, depth=depth + 1)
+                node.probes.append((n, child))
             if child.status != PolicyStatus.GROUNDED:
                 node.status, node.reason = (
                     PolicyStatus.PROBE_FAILED,

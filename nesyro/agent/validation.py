@@ -250,16 +250,46 @@ def make_probe_goal(domain: Domain, unknown: Sequence[Atom]) -> ProbeGoal | None
     for atom in unknown:
         if atom.predicate in sensed:
             items.append(Know(atom))
-            texts.append(f"find out whether {atom}")
         elif atom.predicate in achieved:
             items.append(GLit(atom))
-            texts.append(f"make {atom} true")
         else:
             continue
+        texts.append(_probe_text(items[-1]))
         targets.append(atom)
     if not items:
         return None
     return ProbeGoal("; ".join(texts), tuple(items), tuple(targets))
+
+
+def _probe_text(item: GoalItem) -> str:
+    """A probe goal item as the instruction a writer reads."""
+    return f"find out whether {item.atom}" if isinstance(item, Know) else f"make {item} true"
+
+
+def reachable_part(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    goal: ProbeGoal,
+    planner: FastDownward,
+) -> ProbeGoal | None:
+    """The items of a probe goal that a probe can reach from ``belief``, each planned alone on
+    the skills a probe may use — None unless that is a non-empty strict part. Where several
+    locks are to be looked at and one lies beyond a door that is itself locked, the others are
+    looked at first; what they show may open the way (the probe for the rest comes later)."""
+    probe_domain = dataclasses.replace(
+        domain, skills=tuple(s for s in domain.skills if s.usable_in_probe)
+    )
+    keep = [
+        (item, target)
+        for item, target in zip(goal.items, goal.targets, strict=True)
+        if isinstance(planner.solve(*planning_task(probe_domain, objects, belief, (item,))),
+                      PlanFound)
+    ]
+    if not keep or len(keep) == len(goal.items):
+        return None
+    return ProbeGoal("; ".join(_probe_text(i) for i, _ in keep), tuple(i for i, _ in keep),
+                     tuple(a for _, a in keep))
 
 
 def knowledge_gaps(domain: Domain, objects: Sequence[Obj], belief: Belief,

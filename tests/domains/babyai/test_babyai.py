@@ -265,3 +265,22 @@ def test_an_episode_is_filmed_with_the_skill_captioned(tmp_path: Path) -> None:
     assert len(list((tmp_path / "frames").glob("*.png"))) == rec.frames
     frame = image.open(stills[1])
     assert frame.height > frame.width  # the caption strip below the square grid
+
+
+def test_a_probe_too_big_to_ground_is_cut_to_what_can_be_found_out(
+        fd: FastDownward, monkeypatch: pytest.MonkeyPatch) -> None:
+    """BossLevel seed 3 at High: LC asks for two locks at once, and one lies beyond a door
+    that is itself locked (a probe may open doors, never unlock them), so that probe has no
+    plan. NeSyRo then probes the part it can reach, looks again and succeeds. Mutation: with
+    no partial probe the episode ends "probe failed" (the decision changes)."""
+    import nesyro.agent.pipeline as pipeline
+
+    env = make("babyai-bosslevel")
+    nesyro = make_agent("nesyro", writer=default_writer(fd), planner=fd, csc=None)
+    with contextlib.redirect_stdout(io.StringIO()):
+        t = nesyro.run(env, "mission", Level.HIGH, 3)
+    assert t.success is True and t.irreversible_actions == 0
+    monkeypatch.setattr(pipeline, "reachable_part", lambda *a, **k: None)
+    with contextlib.redirect_stdout(io.StringIO()):
+        t = nesyro.run(env, "mission", Level.HIGH, 3)
+    assert t.success is False and "could not be grounded" in (t.root.reason or "")
