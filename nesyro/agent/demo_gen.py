@@ -82,6 +82,8 @@ def focus_types(domain: Domain) -> tuple[str, ...]:
 class _Transition:
     demo: Demo
     kind: str  # "success", "hazard" or "precondition"
+    #: what kind of call it is: its arguments' types and what was known of its hazards
+    shape: tuple[str, ...] = ()
 
 
 @lru_cache(maxsize=8)
@@ -212,7 +214,10 @@ def _walk(
             outcome.success,
             _note(outcome, ground, after),
         )
-        out.append(_Transition(demo, _kind(outcome)))
+        types = {o.name: o.type for o in env.objects}
+        shape = (*(types[a] for a in ground.args),
+                 *(before.value(cond.atom).name for cond, _, _ in ground.hazards))
+        out.append(_Transition(demo, _kind(outcome), shape))
     if history.belief() != after:
         raise AssertionError("incremental belief drifted from the folded observation history")
     return out
@@ -262,14 +267,18 @@ def _missing(domain: Domain, seen: dict[Demo, str]) -> set[tuple[str, str]]:
     return wanted - have
 
 
-def _pool(envs: Sequence[Environment], seed: int) -> dict[str, dict[str, list[Demo]]]:
-    """Distinct simulated transitions by skill and outcome kind, each list sorted.
+def _pool(
+    envs: Sequence[Environment], seed: int
+) -> tuple[dict[str, dict[str, list[Demo]]], dict[Demo, tuple[str, ...]]]:
+    """Distinct simulated transitions by skill and outcome kind, each list sorted, and each
+    one's kind of call (:attr:`_Transition.shape`).
 
     Walks run in rounds of seeds; a rare outcome (a liquid spilled into a drawer needs the cup
     held over an open, empty drawer) earns extra rounds until it shows or the rounds run out.
     A walk on a seed whose world (:func:`world_of`) is that of a benchmark episode is skipped.
     """
     seen: dict[Demo, str] = {}
+    shapes: dict[Demo, tuple[str, ...]] = {}
     measured: dict[tuple[str, str], frozenset[Hashable]] = {}
     repeats: dict[tuple[str, str, int], bool] = {}  # worlds are the seed's: one look each
     walks = 0
@@ -290,6 +299,7 @@ def _pool(envs: Sequence[Environment], seed: int) -> dict[str, dict[str, list[De
                         walks += 1
                         for t in _walk(env, task, level, walk_seed, rng):
                             seen.setdefault(t.demo, t.kind)
+                            shapes.setdefault(t.demo, t.shape)
         if not _missing(envs[0].domain, seen):
             break
     if not walks:
@@ -304,7 +314,40 @@ def _pool(envs: Sequence[Environment], seed: int) -> dict[str, dict[str, list[De
     for kinds in pool.values():
         for demos in kinds.values():
             demos.sort(key=Demo.sort_key)
-    return pool
+    return pool, shapes
+
+
+def _cover(
+    rng: random.Random,
+    chosen: list[Demo],
+    kinds: dict[str, list[Demo]],
+    shapes: dict[Demo, tuple[str, ...]],
+) -> list[Demo]:
+    """The selection with every kind of call the pool has in it: argument types, what was
+    known of the call's hazard conditions, outcome.
+
+    A random sample of a skill's many calls can miss a rare kind — MiniGrid's only goal square
+    is on one level of eight, so no successful ``go_to`` onto a goal was kept, and CSC, shown
+    only walks into lava there, scored ``go_to`` onto it 0.17, below ε on every seed tried. A
+    missing kind takes the place of a demo of the same outcome from the kind most represented
+    (so quotas and the outcome balance stay); a selection that has every kind is returned
+    unchanged (the household and warehouse libraries are)."""
+    def kind(d: Demo) -> tuple[tuple[str, ...], bool]:
+        return shapes.get(d, ()), d.success
+
+    pooled = sorted({kind(d) for ds in kinds.values() for d in ds})
+    out = list(chosen)
+    for want in pooled:
+        if any(kind(d) == want for d in out):
+            continue
+        candidates = [d for ds in kinds.values() for d in ds if kind(d) == want]
+        counts = Counter(kind(d) for d in out if d.success == want[1])
+        crowded = [k for k, n in sorted(counts.items()) if n > 1]
+        if crowded:
+            most = max(crowded, key=lambda k: counts[k])
+            out.remove(rng.choice(sorted((d for d in out if kind(d) == most), key=Demo.sort_key)))
+        out.append(rng.choice(sorted(candidates, key=Demo.sort_key)))
+    return out
 
 
 def _split(sizes: Sequence[int], n: int) -> list[int]:
@@ -374,12 +417,13 @@ def generate_demos(envs: Sequence[str], n_per_skill: int = 45, seed: int = 0) ->
     scenes = demo_envs(envs)
     common = load_commonsense(scenes[0].name)
     consts = [c.name for c in scenes[0].domain.constants]
+    walked, shapes = _pool(scenes, seed)
     pool = {
         skill: {
             kind: [d for d in ds if not contradicted(d, common, consts)]
             for kind, ds in kinds.items()
         }
-        for skill, kinds in _pool(scenes, seed).items()
+        for skill, kinds in walked.items()
     }
     skills = sorted(pool)
     room = [sum(_room(pool[s], n_per_skill)) for s in skills]
@@ -387,7 +431,9 @@ def generate_demos(envs: Sequence[str], n_per_skill: int = 45, seed: int = 0) ->
     demos: list[Demo] = []
     for skill, quota in zip(skills, quotas, strict=True):
         rng = random.Random(f"nesyro-demos-select:{seed}:{skill}")
-        demos += _select(rng, pool[skill], quota, n_per_skill)
+        chosen = _select(rng, pool[skill], quota, n_per_skill)
+        cover = random.Random(f"nesyro-demos-cover:{seed}:{skill}")
+        demos += _cover(cover, chosen, pool[skill], shapes)
     return sorted(demos, key=Demo.sort_key)
 
 

@@ -142,6 +142,30 @@ def test_a_walk_ends_where_the_world_departs_from_the_documented_model() -> None
     assert not agrees(env, ground, outcome, info, after.update(obs))
 
 
+def test_a_rare_kind_of_call_is_kept_in_the_sample() -> None:
+    """Every kind of call the pool has (argument types, what was known of its hazards,
+    outcome) is in a skill's selection; one that has them all is left as it was."""
+    from random import Random
+
+    from nesyro.agent.demo_gen import _cover
+    from nesyro.agent.demos import Demo
+
+    def demo(action: str, ok: bool) -> Demo:
+        return Demo("go_to", action, (), (), ok, "succeeded" if ok else "failed")
+
+    keys = [demo(f"go_to(red_key_{i}, room_0_0)", True) for i in range(4)]
+    goal_ok = demo("go_to(green_goal, room_0_0)", True)
+    goal_lava = demo("go_to(green_goal, room_1_0)", False)
+    kinds = {"success": [*keys, goal_ok], "hazard": [goal_lava]}
+    shapes = {**{d: ("key", "room", "FALSE") for d in keys},
+             goal_ok: ("goal", "room", "FALSE"), goal_lava: ("goal", "room", "TRUE")}
+    chosen = [*keys[:3], goal_lava]
+    covered = _cover(Random(0), chosen, kinds, shapes)
+    assert goal_ok in covered and goal_lava in covered and len(covered) == len(chosen)
+    assert sum(d.success for d in covered) == 3
+    assert _cover(Random(0), covered, kinds, shapes) == covered
+
+
 def test_every_babyai_env_points_at_the_domains_demonstrations() -> None:
     names = [n for n in registry.names() if n.startswith("babyai-")]
     assert set(BABYAI_DEMO_ENVS) < set(names)
@@ -154,6 +178,9 @@ def test_every_babyai_env_points_at_the_domains_demonstrations() -> None:
         assert word in first.common_sense
     demos = load_demos("babyai-bosslevel")
     assert {d.skill for d in demos} == set(first.domain.skill_names)
+    # the one goal square is on one level of eight: walks onto it, safe and into lava, are kept
+    onto_goal = {d.success for d in demos if d.action.startswith("go_to(green_goal")}
+    assert onto_goal == {True, False}
     notes = {d.note for d in demos}
     for hazard in {h.message for s in first.domain.skills for h in s.hazards}:
         assert hazard in notes, hazard
