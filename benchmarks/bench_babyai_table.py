@@ -1,8 +1,8 @@
 """The README's BabyAI table, from ``nesyro bench`` databases, beside BabyAI's bot as oracle.
 
     for lv in gotolocal unlocklocal ...; do
-      nesyro bench --env babyai-$lv --methods cap,llm-planner,nesyro,nesyro-complete \\
-          --levels high,complete --trials 20 --db /tmp/babyai_bench/$lv.sqlite
+      nesyro bench --env babyai-$lv --methods cap,llm-planner,nesyro,nesyro-complete,\\
+          nesyro-no-csc --levels high,complete --trials 20 --db /tmp/babyai_bench/$lv.sqlite
     done
     python benchmarks/bench_babyai_table.py /tmp/babyai_bench/*.sqlite
 
@@ -24,7 +24,7 @@ from collections import defaultdict
 
 from nesyro.domains.babyai import LEVELS
 
-METHODS = ("cap", "llm-planner", "nesyro", "nesyro-complete")
+METHODS = ("cap", "llm-planner", "nesyro", "nesyro-complete", "nesyro-no-csc")
 
 
 def _trace(blob: bytes | str | None) -> dict:

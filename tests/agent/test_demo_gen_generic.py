@@ -29,6 +29,7 @@ from nesyro.agent.demo_gen import (
     world_of,
 )
 from nesyro.agent.demos import load_demos
+from nesyro.domains.babyai import LEVELS
 from nesyro.envs import registry
 from nesyro.envs.base import EnvWrapper
 from nesyro.envs.registry import EnvSpec, make, register, spec
@@ -186,14 +187,21 @@ def test_every_babyai_env_points_at_the_domains_demonstrations() -> None:
         assert hazard in notes, hazard
 
 
-def test_the_babyai_envs_share_a_calibrated_epsilon() -> None:
-    first = spec("babyai-keycorridor")
-    assert first.epsilon_path is not None and first.epsilon_path.exists()
-    recorded = json.loads(first.epsilon_path.read_text("utf-8"))
-    eps = epsilon_for("babyai-keycorridor")
+BABYAI_NAMES = tuple(n for n, *_ in LEVELS)
+
+
+@pytest.mark.parametrize("name", BABYAI_NAMES)
+def test_each_babyai_env_has_an_epsilon_calibrated_on_its_own_seeds(name: str) -> None:
+    """As every environment does: ε from ``nesyro calibrate --env <it>`` (world outcomes), not
+    one pooled over levels, whose CSC scores differ (LavaCrossing's one call scored below
+    BossLevel's threshold)."""
+    path = spec(name).epsilon_path
+    assert path is not None and path.exists() and path.stem == name
+    recorded = json.loads(path.read_text("utf-8"))
+    eps = epsilon_for(name)
     assert eps == recorded["epsilon"] != FALLBACK_EPSILON
     assert 0.0 < eps < 1.0
-    assert recorded["outcomes"] == "world" and recorded["env"].startswith("babyai-")
+    assert recorded["outcomes"] == "world" and recorded["env"] == name
 
 
 @pytest.mark.slow

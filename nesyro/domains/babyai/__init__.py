@@ -53,7 +53,8 @@ def _factory(name: str, gym_id: str, task_type: str, doc: str):
 
 def register_envs() -> None:
     """The entry point: one environment per chosen BabyAI level. All share the domain's CSC
-    demonstrations and ε (``data/``; how they were made: ``docs/babyai.md``) and one statement
+    demonstrations; each has its own ε, calibrated on its own calibration seeds (``data/``; how
+    they were made: ``docs/babyai.md``), as every environment does; and one statement
     of what common sense must not break, for CSC's verdict prompt. Every harm here is in the
     domain's documentation, so the simulated demonstrations show them all and no hand-written
     common-sense file is needed."""
@@ -67,5 +68,6 @@ def register_envs() -> None:
              "for when BabyAI is strict (the mission fails)")
     for name, gym_id, task_type, doc in LEVELS:
         register(EnvSpec(name, _factory(name, gym_id, task_type, doc), DOMAIN,
-                         demos_path=data / "demos.jsonl", epsilon_path=data / "epsilon.json",
+                         demos_path=data / "demos.jsonl",
+                         epsilon_path=data / "epsilon" / f"{name}.json",
                          common_sense=harms, doc=f"{gym_id}: {doc}"))
