@@ -171,7 +171,7 @@ def test_every_babyai_env_points_at_the_domains_demonstrations() -> None:
     names = [n for n in registry.names() if n.startswith("babyai-")]
     assert set(BABYAI_DEMO_ENVS) < set(names)
     specs = [spec(n) for n in names]
-    assert len({(s.demos_path, s.epsilon_path) for s in specs}) == 1
+    assert len({s.demos_path for s in specs}) == 1  # one library; ε is each level's own
     first = specs[0]
     assert first.demos_path is not None and first.demos_path.exists()
     assert first.commonsense_path is None  # every harm is documented: the demos show them
