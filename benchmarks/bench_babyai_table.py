@@ -91,6 +91,7 @@ def main(paths: list[str]) -> None:
                     f"{100 * sum(x[0] for x in c) / n:.0f} / {sum(x[1] for x in c)} / "
                     f"{sum(x[2] for x in c) / n:.1f} / {sum(x[3] for x in c) / n:.1f}"
                     + (f" ({errors} err)" if errors else "")
+                    + (f" ({n} of {seeds} seeds)" if n < seeds else "")
                 )
             print(f"| {env_name} | {level} | " + " | ".join(out) + f" | {bot} |")
 
