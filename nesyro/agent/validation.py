@@ -34,6 +34,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
+from nesyro.agent.episode import skill_domain
 from nesyro.agent.lc_probabilistic import LCCache, describe, probabilistic_lc, unknown_ahead
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
@@ -277,9 +278,7 @@ def reachable_part(
     the skills a probe may use — None unless that is a non-empty strict part. Where several
     locks are to be looked at and one lies beyond a door that is itself locked, the others are
     looked at first; what they show may open the way (the probe for the rest comes later)."""
-    probe_domain = dataclasses.replace(
-        domain, skills=tuple(s for s in domain.skills if s.usable_in_probe)
-    )
+    probe_domain = skill_domain(domain, probe=True)
     keep = [
         (item, target)
         for item, target in zip(goal.items, goal.targets, strict=True)
