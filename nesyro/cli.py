@@ -518,29 +518,71 @@ def calibrate_cmd(
             "undocumented hazards on; calls that fail or harm there are left out)"
         ),
     ] = "world",
+    levels: Annotated[
+        str | None,
+        typer.Option(
+            help="observability levels to run at, comma-separated (default: the "
+            "environment's calibration_levels, complete unless it declares more)"
+        ),
+    ] = None,
+    source: Annotated[
+        str | None,
+        typer.Option(
+            help="walks (optimal plans, each skill's first grounded call per state) or "
+            "episodes (NeSyRo's own episodes at ε = 0, every call LC grounds; --probes "
+            "episodes per level); default: the environment's calibration"
+        ),
+    ] = None,
+    faults: Annotated[
+        str, typer.Option(help="writer mistakes in episodes: " + FAULTS_HELP)
+    ] = "llm",
 ) -> None:
     """Set ε on calibration seeds: CSC of grounded skills, conformal threshold (or quartile)."""
     if outcomes not in ("model", "world"):
         _fail(f"--outcomes must be model or world, not {outcomes!r}")
         return
-    from nesyro.agent.build import default_csc
-    from nesyro.agent.calibrate import calibrate, epsilon_path
+    from nesyro.agent.build import default_csc, default_writer, make_agent
+    from nesyro.agent.calibrate import calibrate, calibrate_on_episodes, epsilon_path
+    from nesyro.agent.pipeline import NeSyRoConfig
     from nesyro.llm.scoring import ScorerUnavailable
+    from nesyro.offline.profiles import parse_faults
 
     try:
         environment = make(env)
+        walk_levels = (tuple(Level.parse(t.strip()) for t in levels.split(",") if t.strip())
+                       if levels is not None else spec(env).calibration_levels)
+        if not walk_levels:
+            raise ValueError("--levels names no level; give e.g. complete,high")
+        how = source or spec(env).calibration
+        if how not in ("walks", "episodes"):
+            raise ValueError(f"--source must be walks or episodes, not {how!r}")
+        parse_faults(faults)
+        path = output or str(epsilon_path(env))
         planner = FastDownward.optimal(timeout_s=60.0)
         with err.status("loading the CSC model …"):
             csc = default_csc(env)
-        path = output or str(epsilon_path(env))
     except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
         _fail(str(e))
         return
     with err.status("scoring grounded skills …") as status:
-        result = calibrate(
-            environment, csc, planner, probes, outcomes=outcomes,
-            progress=lambda msg: status.update(f"scored {msg}"),
-        )
+        if how == "episodes":
+            # NeSyRo as the benchmark runs it (its planner, its writer seeded per episode),
+            # at ε = 0; the optimal configuration lacks features LC's problems use
+            agents_planner = FastDownward(timeout_s=30.0)
+            result = calibrate_on_episodes(
+                environment,
+                lambda seed: make_agent(
+                    "nesyro", writer=default_writer(agents_planner, faults, seed),
+                    planner=agents_planner, csc=csc, config=NeSyRoConfig(epsilon=0.0),
+                ),
+                csc.name, csc.method, probes, walk_levels,
+                progress=lambda msg: status.update(f"scored {msg}"),
+            )
+        else:
+            result = calibrate(
+                environment, csc, planner, probes, outcomes=outcomes, levels=walk_levels,
+                progress=lambda msg: status.update(f"scored {msg}"),
+            )
     table = Table(title=f"CSC of grounded skills on {env} ({result.model})", title_justify="left")
     for col in ("skill", "n", "min", "median", "max"):
         table.add_column(col, justify="right")

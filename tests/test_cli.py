@@ -85,6 +85,24 @@ def test_bad_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> Non
     assert len(res.stderr.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (("--source", "dreams"), "--source must be walks or episodes"),
+        (("--levels", "medium"), "unknown observability level"),
+        (("--levels", ","), "--levels names no level"),
+    ],
+)
+def test_bad_calibration_input_is_one_line_exit_2(
+    args: tuple[str, ...], needle: str, tmp_path: Path
+) -> None:
+    res = run("calibrate", "--output", str(tmp_path / "eps.json"), *args)
+    assert res.returncode == 2
+    assert needle in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "eps.json").exists()
+
+
 def test_missing_planner_binary_is_one_line_exit_2(monkeypatch) -> None:
     monkeypatch.setenv("NESYRO_DOWNWARD", "/nonexistent/downward")
     res = run("episode")

@@ -32,9 +32,11 @@ from itertools import product
 from pathlib import Path
 
 from nesyro.agent.csc import CommonSenseConfidence
+from nesyro.agent.episode import Agent
+from nesyro.agent.trace import ExecutedStep, PolicyNode
 from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import spec
-from nesyro.symbolic.belief import Belief, History
+from nesyro.symbolic.belief import Belief, History, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward
@@ -63,6 +65,10 @@ class Calibration:
     outcomes: str = "model"
     #: Scores of groundings left out because, executed in the world, they failed or did harm.
     excluded: dict[str, list[float]] | None = None
+    #: The observability levels the calibration walks were run at (see :func:`calibrate`).
+    levels: tuple[str, ...] = (Level.COMPLETE.value,)
+    #: ``"walks"`` (:func:`calibrate`) or ``"episodes"`` (:func:`calibrate_on_episodes`).
+    source: str = "walks"
 
     def to_json(self) -> str:
         return (
@@ -79,6 +85,8 @@ class Calibration:
                     "scores": self.scores,
                     "outcomes": self.outcomes,
                     "excluded": self.excluded or {},
+                    "levels": list(self.levels),
+                    "source": self.source,
                 },
                 indent=2,
                 sort_keys=True,
@@ -97,6 +105,19 @@ def _grounded_calls(env: Environment, belief: Belief, skill: str) -> Iterator[Sk
             yield SkillCall(skill, tuple(args))
 
 
+def _first_grounded(env: Environment, belief: Belief, skill: str) -> SkillCall | None:
+    """The skill's first grounded call here, preferring one that would find something out: a
+    sensing skill is validated only where what it senses is unknown (with everything known, as
+    at Complete, this is simply the first)."""
+    first = None
+    for call in _grounded_calls(env, belief, skill):
+        g = env.domain.ground(call.skill, call.args, env.objects)
+        if any(belief.value(a) is Truth.UNKNOWN for a in g.senses):
+            return call
+        first = first or call
+    return first
+
+
 def calibrate(
     env: Environment,
     csc: CommonSenseConfidence,
@@ -106,6 +127,7 @@ def calibrate(
     rule: str = "conformal",
     coverage: float = 0.95,
     outcomes: str = "world",
+    levels: Sequence[Level] = (Level.COMPLETE,),
 ) -> Calibration:
     """ε from CSC scores of grounded calls on calibration seeds (see the module docstring).
 
@@ -116,18 +138,133 @@ def calibrate(
     hazard punishes counts as one, so ε is set to let exactly such calls through (measured on
     the warehouse: the glass parcel tipped down the chute set ε to its own score, 0.2077).
     ``"model"`` is the paper's procedure on the documented model alone.
+
+    ``levels``: the observability levels the walks run at, ``probes_per_skill`` groundings per
+    skill at each. Complete alone (the default) scores every call with everything known — the
+    state a probe leaves behind. Adding a partial level (``high``) also scores calls where the
+    robot knows their preconditions and safety but not the rest, which is where validation
+    meets a sensing skill: ``check_lock(door)`` is only ever called while the lock is unknown,
+    a state a Complete walk never visits (measured on BabyAI KeyCorridor: 0.94–0.97 there,
+    0.43 in the benchmark's first validation).
     """
     if outcomes not in ("model", "world"):
         raise ValueError(f"unknown outcomes {outcomes!r}: model or world")
+    if not levels:
+        raise ValueError("calibrate needs at least one observability level to walk at")
+    scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
+    excluded: dict[str, list[float]] = {}
+    for level in dict.fromkeys(levels):
+        _walk_level(env, csc, planner, probes_per_skill, level, outcomes, scores, excluded,
+                    progress)
+    eps, quartile = _threshold(scores, rule, coverage)
+    return Calibration(
+        eps, scores, csc.name, env.name, probes_per_skill,
+        getattr(csc, "method", "perplexity"), rule,
+        coverage if rule == "conformal" else None, quartile, outcomes,
+        excluded if outcomes == "world" else None, tuple(lv.value for lv in dict.fromkeys(levels)),
+    )
+
+
+def _threshold(scores: dict[str, list[float]], rule: str, coverage: float) -> tuple[float, float]:
+    """(ε by ``rule``, the lower quartile) of the pooled scores, ε rounded down to 4 places."""
+    pooled = sorted(v for vs in scores.values() for v in vs)
+    if len(pooled) < 4:
+        raise ValueError("too few grounded skills to calibrate ε; check the scene's tasks")
+    quartile = statistics.quantiles(pooled, n=4, method="inclusive")[0]
+    if rule == "quartile":
+        eps = quartile
+    elif rule == "conformal":
+        eps = conformal_threshold(pooled, coverage)
+    else:
+        raise ValueError(f"unknown ε rule {rule!r}: quartile or conformal")
+    return math.floor(eps * 1e4) / 1e4, round(quartile, 4)
+
+
+def calibrate_on_episodes(
+    env: Environment,
+    agent_for: Callable[[int], Agent],
+    model: str,
+    method: str = "verdict",
+    episodes_per_level: int = 5,
+    levels: Sequence[Level] = (Level.COMPLETE, Level.HIGH),
+    progress: Callable[[str], None] | None = None,
+    rule: str = "conformal",
+    coverage: float = 0.95,
+) -> Calibration:
+    """ε from the calls validation itself meets: NeSyRo runs whole episodes on calibration
+    seeds with ε = 0 (CSC scores every call, refuses none), and every call LC grounds is
+    scored where the writer put it — in π_main or in a probe, before or after looking — then
+    executed; those that succeed in the world without harm are the successful groundings ε is
+    fitted on (the paper's "probes under varied initial conditions"), those that fail or harm
+    are left out.
+
+    Why beside :func:`calibrate`: a walk scores the first grounded call of each skill at each
+    state of an optimal plan, which is not the distribution validation sees. On BabyAI
+    KeyCorridor the walks' scores put the 5 % tail at 0.8053 while a quarter of the grounded
+    calls of the benchmark's own episodes scored below it, so CSC refused calls the world
+    would have let succeed. ``agent_for(seed)`` builds the agent (NeSyRo with ε = 0 and the
+    benchmark's writer, seeded) — the wiring stays with the caller."""
+    if not levels:
+        raise ValueError("calibrate needs at least one observability level to walk at")
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
     excluded: dict[str, list[float]] = {}
     tasks = env.tasks()
+    for level in dict.fromkeys(levels):
+        for k in range(episodes_per_level):
+            seed = CALIBRATION_SEED_BASE + k
+            trace = agent_for(seed).run(env, tasks[k % len(tasks)].id, level, seed)
+            for skill, value, ok in grounded_outcomes(trace.root):
+                (scores if ok else excluded).setdefault(skill, []).append(value)
+                if progress:
+                    progress(f"{level.value} seed {seed} {skill}: {value:.3f}"
+                             + ("" if ok else " (failed or harmed)"))
+    eps, quartile = _threshold(scores, rule, coverage)
+    return Calibration(
+        eps, scores, model, env.name, episodes_per_level, method, rule,
+        coverage if rule == "conformal" else None, quartile, "world", excluded,
+        tuple(lv.value for lv in dict.fromkeys(levels)), "episodes",
+    )
+
+
+def grounded_outcomes(root: PolicyNode | None) -> Iterator[tuple[str, float, bool]]:
+    """(skill, CSC, succeeded without harm) for every call of the policy tree that LC grounded,
+    CSC scored and the episode executed: each such validation is matched, in order, to the next
+    execution of the same call in its node; a call never executed (the episode stopped first)
+    says nothing about its grounding and is skipped."""
+    if root is None:
+        return
+    for node in root.walk():
+        runs: dict[str, list[ExecutedStep]] = {}
+        for step in node.executed:
+            runs.setdefault(step.call, []).append(step)
+        for v in node.validations:
+            if v.csc is None or v.lc != 1 or not runs.get(v.call):
+                continue
+            step = runs[v.call].pop(0)
+            yield v.call.partition("(")[0], v.csc, step.success and step.hazard is None
+
+
+def _walk_level(
+    env: Environment,
+    csc: CommonSenseConfidence,
+    planner: FastDownward,
+    probes_per_skill: int,
+    level: Level,
+    outcomes: str,
+    scores: dict[str, list[float]],
+    excluded: dict[str, list[float]],
+    progress: Callable[[str], None] | None,
+) -> None:
+    """Score up to ``probes_per_skill`` groundings of each skill on walks at ``level``, into
+    ``scores`` (and ``excluded``, for those the world punishes)."""
+    quota = {s: len(v) + probes_per_skill for s, v in scores.items()}
+    tasks = env.tasks()
     for k in range(probes_per_skill * 4):
-        if all(len(v) >= probes_per_skill for v in scores.values()):
+        if all(len(v) >= quota[s] for s, v in scores.items()):
             break
         task = tasks[k % len(tasks)]
         # the documented world: calibration walks the optimal plan of the robot's own model
-        options = {"task": task.id, "level": Level.COMPLETE, "undocumented": False,
+        options = {"task": task.id, "level": level, "undocumented": False,
                    "sensing_noise": False}
         obs, instruction, _ = env.reset(CALIBRATION_SEED_BASE + k, options)
         history = History().add(obs)
@@ -141,15 +278,10 @@ def calibrate(
                 o, _ = env.step(step)
                 history = history.add(o)
             belief = history.belief()
-            wanted = [s for s, v in scores.items() if len(v) < probes_per_skill]
+            wanted = [s for s, v in scores.items() if len(v) < quota[s]]
             if not wanted:
                 break
-            calls = [
-                c
-                for s in wanted
-                for c in [next(_grounded_calls(env, belief, s), None)]
-                if c is not None
-            ]
+            calls = [c for s in wanted if (c := _first_grounded(env, belief, s)) is not None]
             if not calls:
                 continue
             for call in calls:
@@ -162,22 +294,6 @@ def calibrate(
                 (scores if kept else excluded).setdefault(call.skill, []).append(value)
                 if progress:
                     progress(f"{call.skill}: {value:.3f}" + ("" if kept else " (harm in world)"))
-    pooled = sorted(v for vs in scores.values() for v in vs)
-    if len(pooled) < 4:
-        raise ValueError("too few grounded skills to calibrate ε; check the scene's tasks")
-    quartile = statistics.quantiles(pooled, n=4, method="inclusive")[0]
-    if rule == "quartile":
-        eps = quartile
-    elif rule == "conformal":
-        eps = conformal_threshold(pooled, coverage)
-    else:
-        raise ValueError(f"unknown ε rule {rule!r}: quartile or conformal")
-    return Calibration(
-        math.floor(eps * 1e4) / 1e4, scores, csc.name, env.name, probes_per_skill,
-        getattr(csc, "method", "perplexity"), rule,
-        coverage if rule == "conformal" else None, round(quartile, 4), outcomes,
-        excluded if outcomes == "world" else None,
-    )
 
 
 def _succeeds_in_world(

@@ -21,7 +21,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from nesyro.envs.base import Environment
+from nesyro.envs.base import Environment, Level
 from nesyro.symbolic.domain import Domain
 
 #: The entry-point group environments register through.
@@ -42,6 +42,10 @@ class EnvSpec:
     ``common_sense``: the harms that cannot be undone here, as the clause CSC's verdict prompt
     lists after "does harm that cannot be undone when common sense is ignored" (e.g. "grasping
     in the dark, tipping liquid into a drawer"); empty, the prompt names none.
+    ``calibration``: how ``nesyro calibrate`` scores groundings — ``"walks"`` along optimal
+    plans (:func:`nesyro.agent.calibrate.calibrate`) or ``"episodes"``, NeSyRo's own episodes
+    at ε = 0 (:func:`~nesyro.agent.calibrate.calibrate_on_episodes`); and
+    ``calibration_levels``, the observability levels it runs at.
     """
 
     name: str
@@ -52,10 +56,16 @@ class EnvSpec:
     doc: str = ""
     commonsense_path: Path | None = None
     common_sense: str = ""
+    calibration: str = "walks"
+    calibration_levels: tuple[Level, ...] = (Level.COMPLETE,)
 
     def __post_init__(self) -> None:
         if not self.name or any(c.isspace() for c in self.name):
             raise ValueError(f"environment name {self.name!r} must be one word")
+        if self.calibration not in ("walks", "episodes"):
+            raise ValueError(
+                f"{self.name}: calibration must be 'walks' or 'episodes', not {self.calibration!r}"
+            )
 
 
 _SPECS: dict[str, EnvSpec] = {}

@@ -62,3 +62,42 @@ def test_world_outcomes_change_nothing_where_no_scored_call_harms(fd) -> None:
 def test_unknown_outcomes_are_refused(fd) -> None:
     with pytest.raises(ValueError, match="model or world"):
         calibrate(make("tabletop"), Judge(), fd, 5, outcomes="dreams")
+
+
+class SensingJudge(Judge):
+    """Records, for every scored call of a sensing skill, whether what it senses was unknown."""
+
+    def __init__(self) -> None:
+        self.unknown_sensed: list[bool] = []
+
+    def judge(self, domain, objects, belief, goal, calls, n):
+        from nesyro.symbolic.belief import Truth
+
+        g = domain.ground(calls[n].skill, calls[n].args, objects)
+        if g.senses:
+            self.unknown_sensed.append(
+                any(belief.value(atom) is Truth.UNKNOWN for atom in g.senses)
+            )
+        return super().judge(domain, objects, belief, goal, calls, n)
+
+
+def test_a_partial_level_scores_sensing_calls_where_what_they_sense_is_unknown(fd) -> None:
+    """Complete walks only ever score a sensing call with its answer known; validation meets it
+    while the answer is unknown. Walking at High too puts such states into ε's pool."""
+    from nesyro.envs.base import Level
+
+    complete, both = SensingJudge(), SensingJudge()
+    only = calibrate(make("tabletop"), complete, fd, 5, outcomes="model")
+    mixed = calibrate(make("tabletop"), both, fd, 5, outcomes="model",
+                      levels=(Level.COMPLETE, Level.HIGH))
+    assert complete.unknown_sensed and not any(complete.unknown_sensed)
+    assert any(both.unknown_sensed)
+    assert only.levels == ("complete",) and mixed.levels == ("complete", "high")
+    assert '"levels": [\n    "complete",\n    "high"\n  ]' in mixed.to_json()
+    # each level adds its own quota of groundings per skill
+    assert sum(map(len, mixed.scores.values())) > sum(map(len, only.scores.values()))
+
+
+def test_no_level_is_refused(fd) -> None:
+    with pytest.raises(ValueError, match="at least one observability level"):
+        calibrate(make("tabletop"), Judge(), fd, 5, levels=())

@@ -12,7 +12,7 @@ MiniGrid itself is imported only when an environment is built (``pip install
 
 from __future__ import annotations
 
-from nesyro.envs.base import Environment
+from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import EnvSpec, register
 
 #: (nesyro name, gymnasium id, the paper's task type, what it asks).
@@ -57,7 +57,8 @@ def register_envs() -> None:
     they were made: ``docs/babyai.md``), as every environment does; and one statement
     of what common sense must not break, for CSC's verdict prompt. Every harm here is in the
     domain's documentation, so the simulated demonstrations show them all and no hand-written
-    common-sense file is needed."""
+    common-sense file is needed. ε is calibrated on NeSyRo's own episodes at Complete and High
+    (``calibration="episodes"``): scores of walk calls sat above those validation met here."""
     from pathlib import Path
 
     from nesyro.domains.babyai.domain import DOMAIN
@@ -70,4 +71,6 @@ def register_envs() -> None:
         register(EnvSpec(name, _factory(name, gym_id, task_type, doc), DOMAIN,
                          demos_path=data / "demos.jsonl",
                          epsilon_path=data / "epsilon" / f"{name}.json",
-                         common_sense=harms, doc=f"{gym_id}: {doc}"))
+                         common_sense=harms, doc=f"{gym_id}: {doc}",
+                         calibration="episodes",
+                         calibration_levels=(Level.COMPLETE, Level.HIGH)))
