@@ -15,6 +15,9 @@ default): the k-th smallest pooled score with k = ⌊(1 − coverage)(n + 1)⌋,
 grounded call exchangeable with the calibration ones passes with probability ≥ ``coverage``
 (0.95). The lower quartile is computed and recorded beside it (``rule="quartile"`` ships it).
 
+Or ε is fitted on NeSyRo's own episodes at ε = 0 (:func:`calibrate_on_episodes`, ``--source
+episodes``): every call LC grounds, where the writer put it, kept if it succeeded in the world.
+
 ε is a property of an environment's domain and demonstrations: each
 :class:`~nesyro.envs.registry.EnvSpec` names its file (``epsilon_path``), ``nesyro calibrate
 --env NAME`` writes it, and :func:`epsilon_for` reads it — an environment without one gets
@@ -54,7 +57,7 @@ class Calibration:
     scores: dict[str, list[float]]
     model: str
     env: str
-    probes_per_skill: int
+    probes_per_skill: int  # groundings per skill and level (walks); episodes per level
     method: str = "perplexity"
     rule: str = "quartile"
     coverage: float | None = None
@@ -141,11 +144,11 @@ def calibrate(
 
     ``levels``: the observability levels the walks run at, ``probes_per_skill`` groundings per
     skill at each. Complete alone (the default) scores every call with everything known — the
-    state a probe leaves behind. Adding a partial level (``high``) also scores calls where the
-    robot knows their preconditions and safety but not the rest, which is where validation
-    meets a sensing skill: ``check_lock(door)`` is only ever called while the lock is unknown,
-    a state a Complete walk never visits (measured on BabyAI KeyCorridor: 0.94–0.97 there,
-    0.43 in the benchmark's first validation).
+    state a probe leaves behind. A partial level (``high``) also scores calls whose
+    preconditions and safety are known but not the rest, preferring sensing calls whose answer
+    is unknown, the only ones validation meets. That alone did not close the gap on BabyAI
+    KeyCorridor (its walks scored such ``check_lock`` calls 0.88–0.93, the benchmark's
+    episodes as low as 0.43): :func:`calibrate_on_episodes` scores the calls validation sees.
     """
     if outcomes not in ("model", "world"):
         raise ValueError(f"unknown outcomes {outcomes!r}: model or world")
@@ -202,7 +205,9 @@ def calibrate_on_episodes(
     state of an optimal plan, which is not the distribution validation sees. On BabyAI
     KeyCorridor the walks' scores put the 5 % tail at 0.8053 while a quarter of the grounded
     calls of the benchmark's own episodes scored below it, so CSC refused calls the world
-    would have let succeed. ``agent_for(seed)`` builds the agent (NeSyRo with ε = 0 and the
+    would have let succeed. Episodes make the scored calls exchangeable with the benchmark's
+    (the same process on other seeds), which is what the conformal guarantee assumes.
+    ``agent_for(seed)`` builds the agent (NeSyRo with ε = 0 and the
     benchmark's writer, seeded) — the wiring stays with the caller."""
     if not levels:
         raise ValueError("calibrate needs at least one observability level to walk at")
