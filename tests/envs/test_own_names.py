@@ -206,3 +206,9 @@ def test_demo_generation_refuses_mixed_domains(crates_registered: None) -> None:
     with pytest.raises(ValueError, match="every seeded layout of fixed repeats one the benchmark"):
         generate_demos(("fixed",))
     assert Obj("fruit", "label") in DOMAIN.constants
+
+
+def test_an_environment_names_how_it_is_calibrated() -> None:
+    assert SPEC.calibration == "walks"
+    with pytest.raises(ValueError, match="calibration must be 'walks' or 'episodes'"):
+        dataclasses.replace(SPEC, calibration="dreams")
