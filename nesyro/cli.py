@@ -556,6 +556,9 @@ def calibrate_cmd(
         how = source or spec(env).calibration
         if how not in ("walks", "episodes"):
             raise ValueError(f"--source must be walks or episodes, not {how!r}")
+        if how == "episodes" and outcomes != "world":
+            raise ValueError("--outcomes model is for walks: episodes judge each call by what "
+                             "executing it did in the world; drop --outcomes or use --source walks")
         parse_faults(faults)
         path = output or str(epsilon_path(env))
         planner = FastDownward.optimal(timeout_s=60.0)

@@ -91,6 +91,7 @@ def test_bad_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> Non
         (("--source", "dreams"), "--source must be walks or episodes"),
         (("--levels", "medium"), "unknown observability level"),
         (("--levels", ","), "--levels names no level"),
+        (("--source", "episodes", "--outcomes", "model"), "--outcomes model is for walks"),
     ],
 )
 def test_bad_calibration_input_is_one_line_exit_2(
