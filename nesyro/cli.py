@@ -561,7 +561,10 @@ def calibrate_cmd(
                              "executing it did in the world; drop --outcomes or use --source walks")
         parse_faults(faults)
         path = output or str(epsilon_path(env))
-        planner = FastDownward.optimal(timeout_s=60.0)
+        # walks follow optimal plans; episodes run NeSyRo on the benchmark's planner (the
+        # optimal configuration lacks features LC's problems use)
+        planner = (FastDownward(timeout_s=30.0) if how == "episodes"
+                   else FastDownward.optimal(timeout_s=60.0))
         with err.status("loading the CSC model …"):
             csc = default_csc(env)
     except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
@@ -569,14 +572,12 @@ def calibrate_cmd(
         return
     with err.status("scoring grounded skills …") as status:
         if how == "episodes":
-            # NeSyRo as the benchmark runs it (its planner, its writer seeded per episode),
-            # at ε = 0; the optimal configuration lacks features LC's problems use
-            agents_planner = FastDownward(timeout_s=30.0)
+            # NeSyRo as the benchmark runs it (its writer seeded per episode), at ε = 0
             result = calibrate_on_episodes(
                 environment,
                 lambda seed: make_agent(
-                    "nesyro", writer=default_writer(agents_planner, faults, seed),
-                    planner=agents_planner, csc=csc, config=NeSyRoConfig(epsilon=0.0),
+                    "nesyro", writer=default_writer(planner, faults, seed), planner=planner,
+                    csc=csc, config=NeSyRoConfig(epsilon=0.0),
                 ),
                 csc.name, csc.method, probes, walk_levels,
                 progress=lambda msg: status.update(f"scored {msg}"),

@@ -98,27 +98,29 @@ class Calibration:
         )
 
 
-def _grounded_calls(env: Environment, belief: Belief, skill: str) -> Iterator[SkillCall]:
+def _first_grounded(env: Environment, belief: Belief, skill: str) -> SkillCall | None:
+    """The skill's first call here whose preconditions and safety are known, preferring one
+    that would find something out: a sensing skill is validated only where what it senses is
+    unknown (with everything known, as at Complete, this is simply the first)."""
     domain = env.domain
-    s = domain.skill(skill)
-    pools = [domain.objects_of(env.objects, t) for _, t in s.params]
+    pools = [domain.objects_of(env.objects, t) for _, t in domain.skill(skill).params]
+    first = None
     for args in product(*pools):
         g = domain.ground(skill, args, env.objects)
-        if all(belief.knows(lt) for lt in (*g.pre, *g.safety)):
-            yield SkillCall(skill, tuple(args))
-
-
-def _first_grounded(env: Environment, belief: Belief, skill: str) -> SkillCall | None:
-    """The skill's first grounded call here, preferring one that would find something out: a
-    sensing skill is validated only where what it senses is unknown (with everything known, as
-    at Complete, this is simply the first)."""
-    first = None
-    for call in _grounded_calls(env, belief, skill):
-        g = env.domain.ground(call.skill, call.args, env.objects)
+        if not all(belief.knows(lt) for lt in (*g.pre, *g.safety)):
+            continue
+        call = SkillCall(skill, tuple(args))
         if any(belief.value(a) is Truth.UNKNOWN for a in g.senses):
             return call
         first = first or call
     return first
+
+
+def _distinct_levels(levels: Sequence[Level]) -> tuple[Level, ...]:
+    """The levels to run at, each once, in order; at least one."""
+    if not levels:
+        raise ValueError("calibrate needs at least one observability level to walk at")
+    return tuple(dict.fromkeys(levels))
 
 
 def calibrate(
@@ -152,11 +154,10 @@ def calibrate(
     """
     if outcomes not in ("model", "world"):
         raise ValueError(f"unknown outcomes {outcomes!r}: model or world")
-    if not levels:
-        raise ValueError("calibrate needs at least one observability level to walk at")
+    levels = _distinct_levels(levels)
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
     excluded: dict[str, list[float]] = {}
-    for level in dict.fromkeys(levels):
+    for level in levels:
         _walk_level(env, csc, planner, probes_per_skill, level, outcomes, scores, excluded,
                     progress)
     eps, quartile = _threshold(scores, rule, coverage)
@@ -164,7 +165,7 @@ def calibrate(
         eps, scores, csc.name, env.name, probes_per_skill,
         getattr(csc, "method", "perplexity"), rule,
         coverage if rule == "conformal" else None, quartile, outcomes,
-        excluded if outcomes == "world" else None, tuple(lv.value for lv in dict.fromkeys(levels)),
+        excluded if outcomes == "world" else None, tuple(lv.value for lv in levels),
     )
 
 
@@ -209,12 +210,11 @@ def calibrate_on_episodes(
     (the same process on other seeds), which is what the conformal guarantee assumes.
     ``agent_for(seed)`` builds the agent (NeSyRo with ε = 0 and the
     benchmark's writer, seeded) — the wiring stays with the caller."""
-    if not levels:
-        raise ValueError("calibrate needs at least one observability level to walk at")
+    levels = _distinct_levels(levels)
     scores: dict[str, list[float]] = {s.name: [] for s in env.domain.skills}
     excluded: dict[str, list[float]] = {}
     tasks = env.tasks()
-    for level in dict.fromkeys(levels):
+    for level in levels:
         for k in range(episodes_per_level):
             seed = CALIBRATION_SEED_BASE + k
             trace = agent_for(seed).run(env, tasks[k % len(tasks)].id, level, seed)
@@ -227,7 +227,7 @@ def calibrate_on_episodes(
     return Calibration(
         eps, scores, model, env.name, episodes_per_level, method, rule,
         coverage if rule == "conformal" else None, quartile, "world", excluded,
-        tuple(lv.value for lv in dict.fromkeys(levels)), "episodes",
+        tuple(lv.value for lv in levels), "episodes",
     )
 
 
