@@ -17,6 +17,8 @@ In the binary modes an unknown atom is not a satisfied one. A static goal atom t
 (an identity nobody has checked) cannot be planned for, so LC is 0 without a planner call. A
 planner timeout or error leaves LC undecided (``None``): it is reported as such, and the skill
 is then judged on its preconditions alone — never silently as a 0 or a 1.
+A ``DomainError`` while LC is computed (after the call itself grounded) is status ``error``
+with LC 0: a typed outcome that blocks the call, never an exception out of validation.
 
 CSC (Φ_vali). The skill's code is scored by a causal LM in the paper's CSC prompt (instruction,
 retrieved demonstrations, observation, object list). CSC = exp(mean token log-probability) of
@@ -75,9 +77,16 @@ def lc_accepts(lc: LCResult, lc_min: float = 1.0) -> bool:
 
 @lru_cache(maxsize=16)
 def without_hazards(domain: Domain) -> Domain:
-    """The domain as the paper's LC reads it: skills' preconditions and effects, no hazards."""
+    """The domain as the paper's LC reads it: skills' preconditions and effects, no hazards.
+
+    A ``probe_when_safe`` skill (BabyAI's ``open_box``) is only valid with hazards, so without
+    them it becomes ``probe_safe``: which skills a probe may use stays the same."""
     return dataclasses.replace(
-        domain, skills=tuple(dataclasses.replace(s, hazards=()) for s in domain.skills)
+        domain,
+        skills=tuple(
+            dataclasses.replace(s, hazards=(), probe_safe=s.usable_in_probe, probe_when_safe=False)
+            for s in domain.skills
+        ),
     )
 
 
@@ -112,27 +121,38 @@ def logic_confidence(
     try:
         ground = domain.ground(call.skill, call.args, objects)
     except DomainError as e:
-        return LCResult(0, "invalid", feedback=str(e), seconds=time.perf_counter() - t0,
-                        mode=mode)
-    if mode == "probabilistic":
-        kw = {k: v for k, v in (("bound", bound), ("samples", samples)) if v is not None}
-        p = probabilistic_lc(domain, objects, belief, call, goal, planner, rest, cache=cache,
-                             seed=seed, **kw)  # type: ignore[arg-type]
+        return LCResult(0, "invalid", feedback=str(e), seconds=time.perf_counter() - t0, mode=mode)
+    try:
+        if mode == "probabilistic":
+            kw = {k: v for k, v in (("bound", bound), ("samples", samples)) if v is not None}
+            p = probabilistic_lc(
+                domain, objects, belief, call, goal, planner, rest, cache=cache, seed=seed, **kw
+            )  # type: ignore[arg-type]
+            return LCResult(
+                p.value,
+                p.status,
+                tuple(a for a, _ in p.mass),
+                p.false,
+                "" if p.value is not None and p.value >= 1.0 else describe(p, domain, belief, call),
+                p.planner_calls,
+                time.perf_counter() - t0,
+                mode,
+                p.mass,
+            )
+        if mode == "paper":
+            domain = without_hazards(domain)
+            ground = domain.ground(call.skill, call.args, objects)
+        result = _binary_lc(domain, objects, belief, call, ground, goal, planner, rest, t0)
+    except DomainError as e:
+        # The call grounded, so the fault is in what LC built from the domain or the goal (a
+        # goal atom the domain does not know, say): LC has validated nothing, so it blocks.
         return LCResult(
-            p.value,
-            p.status,
-            tuple(a for a, _ in p.mass),
-            p.false,
-            "" if p.value is not None and p.value >= 1.0 else describe(p, domain, belief, call),
-            p.planner_calls,
-            time.perf_counter() - t0,
-            mode,
-            p.mass,
+            0,
+            "error",
+            feedback=f"{call}: LC cannot be computed: {e}",
+            seconds=time.perf_counter() - t0,
+            mode=mode,
         )
-    if mode == "paper":
-        domain = without_hazards(domain)
-        ground = domain.ground(call.skill, call.args, objects)
-    result = _binary_lc(domain, objects, belief, call, ground, goal, planner, rest, t0)
     return dataclasses.replace(result, mode=mode)
 
 
@@ -198,8 +218,9 @@ def _binary_lc(
         return LCResult(1, "grounded", planner_calls=1, seconds=secs)
     if isinstance(res, Unsolvable):
         ahead = unknown_ahead(domain, objects, after, rest)
-        why = f"; the rest of the policy needs to know {', '.join(map(str, ahead))}" if ahead \
-            else ""
+        why = (
+            f"; the rest of the policy needs to know {', '.join(map(str, ahead))}" if ahead else ""
+        )
         return LCResult(
             0,
             "unreachable",
@@ -282,17 +303,26 @@ def reachable_part(
     keep = [
         (item, target)
         for item, target in zip(goal.items, goal.targets, strict=True)
-        if isinstance(planner.solve(*planning_task(probe_domain, objects, belief, (item,))),
-                      PlanFound)
+        if isinstance(
+            planner.solve(*planning_task(probe_domain, objects, belief, (item,))), PlanFound
+        )
     ]
     if not keep or len(keep) == len(goal.items):
         return None
-    return ProbeGoal("; ".join(_probe_text(i) for i, _ in keep), tuple(i for i, _ in keep),
-                     tuple(a for _, a in keep))
+    return ProbeGoal(
+        "; ".join(_probe_text(i) for i, _ in keep),
+        tuple(i for i, _ in keep),
+        tuple(a for _, a in keep),
+    )
 
 
-def knowledge_gaps(domain: Domain, objects: Sequence[Obj], belief: Belief,
-                   calls: Sequence[SkillCall], goal: Sequence[GoalItem]) -> str | None:
+def knowledge_gaps(
+    domain: Domain,
+    objects: Sequence[Obj],
+    belief: Belief,
+    calls: Sequence[SkillCall],
+    goal: Sequence[GoalItem],
+) -> str | None:
     """Verification of a probe against its knowledge goal: does the code sense every atom it
     must find out and achieve every atom it must make true? T_spec cannot state "know whether",
     so this check stands beside Z3's for probes."""
@@ -304,10 +334,12 @@ def knowledge_gaps(domain: Domain, objects: Sequence[Obj], belief: Belief,
             continue
         sensed |= set(g.senses)
         belief = belief.assume(g.effects)
-    gaps = [f"it never observes {g.atom}" for g in goal
-            if isinstance(g, Know) and g.atom not in sensed]
-    gaps += [f"it does not make {g} hold" for g in goal
-             if isinstance(g, GLit) and not belief.knows(g)]
+    gaps = [
+        f"it never observes {g.atom}" for g in goal if isinstance(g, Know) and g.atom not in sensed
+    ]
+    gaps += [
+        f"it does not make {g} hold" for g in goal if isinstance(g, GLit) and not belief.knows(g)
+    ]
     return ("the probe does not reach its goal: " + "; ".join(gaps)) if gaps else None
 
 
