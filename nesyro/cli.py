@@ -137,6 +137,7 @@ def methods_cmd(
             "uses_csc": m.uses_csc,
             "uses_llm": m.uses_llm,
             "upper_bound": m.upper_bound,
+            "executes": m.executes,
         }
         for m in METHODS
     ]
@@ -144,11 +145,19 @@ def methods_cmd(
         print(json.dumps({"methods": data}, indent=2))
         return
     table = Table(title="methods (run --method, bench --methods)", title_justify="left")
-    for col in ("id", "paper", "CSC", "what it does"):
+    for col in ("id", "paper", "CSC", "executes", "what it does"):
         table.add_column(col)
     for m in data:
-        table.add_row(m["id"], m["paper_name"], "yes" if m["uses_csc"] else "-", m["summary"])
+        table.add_row(
+            m["id"], m["paper_name"], "yes" if m["uses_csc"] else "-", m["executes"], m["summary"]
+        )
     out.print(table)
+    out.print(
+        "executes: validated = only the calls its checks passed, in order (any other call is "
+        "stopped before it runs); parsed = the calls read from the code, unchecked; "
+        "as-written = the code itself, unchecked",
+        highlight=False,
+    )
 
 
 @app.command("episode")

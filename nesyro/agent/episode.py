@@ -23,7 +23,13 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol, Self, runtime_checkable
 
 from nesyro.agent.execute import execute
-from nesyro.agent.trace import EpisodeStatus, EpisodeTrace, ExecutedStep, PolicyNode
+from nesyro.agent.trace import (
+    EpisodeStatus,
+    EpisodeTrace,
+    ExecutedStep,
+    PolicyNode,
+    PolicyStatus,
+)
 from nesyro.envs.base import Environment, Level
 from nesyro.llm.prompts import render
 from nesyro.policy.parse import calls_to_code
@@ -213,7 +219,19 @@ class EpisodeContext:
         self, node: PolicyNode, *, probe: bool = False, stop_on_failure: bool = False
     ) -> None:
         """Run ``node.code`` in the sandbox (a probe may use only probe-safe skills); every
-        step joins o≤t, the node and the trajectory."""
+        step joins o≤t, the node and the trajectory.
+
+        A grounded node runs under its validated calls (``node.validated``): whatever its text
+        does, the only calls that reach the world are those, in order — a call that differs
+        stops the run as ``unvalidated_call`` before the environment sees it. A method's
+        generated code (``GENERATED``) runs as written."""
+        expected: tuple[SkillCall, ...] | None = None
+        if node.status == PolicyStatus.GROUNDED:
+            if node.calls and len(node.validated) != len(node.calls):
+                raise RuntimeError(
+                    "a grounded policy must carry the calls that were validated (node.validated)"
+                )
+            expected = node.validated
 
         def on_step(step: ExecutedStep) -> None:
             self.emit("step", {"step": step})
@@ -227,6 +245,7 @@ class EpisodeContext:
                 allowed=skill_domain(self.env.domain, probe).skill_names,
                 on_step=on_step,
                 stop_on_failure=stop_on_failure,
+                expected=expected,
             )
         self.history = ex.history
         node.executed = [*node.executed, *ex.steps]

@@ -38,8 +38,11 @@ def execute(
     max_steps: int = 100,
     time_limit_s: float = 30.0,
     stop_on_failure: bool = False,
+    expected: Sequence[SkillCall] | None = None,
 ) -> Execution:
-    """``stop_on_failure``: a failed step ends the run (re-planning baselines take over)."""
+    """``stop_on_failure``: a failed step ends the run (re-planning baselines take over).
+    ``expected``: the validated calls; the code may make only these, in order (a call that
+    differs stops the run before it reaches ``env``; see :func:`run_policy`)."""
     steps: list[ExecutedStep] = []
     state = {"history": history}
     names = tuple(allowed) if allowed is not None else env.domain.skill_names
@@ -71,5 +74,6 @@ def execute(
         [o.name for o in env.objects],
         max_steps=max_steps,
         time_limit_s=time_limit_s,
+        expected=expected,
     )
     return Execution(state["history"], steps, result)

@@ -14,7 +14,7 @@ import importlib
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     from nesyro.agent.csc import CommonSenseConfidence
@@ -37,6 +37,9 @@ class AgentParts:
     feedback: CSCFeedback | None = None  # F_csc by an LLM (NeSyRo variants)
 
 
+#: What a method's execution may run (:attr:`Method.executes`).
+EXECUTES = ("validated", "parsed", "as-written")
+
 #: ``builder(parts, method)`` returns the agent.
 Builder = Callable[[AgentParts, "Method"], "Agent"]
 
@@ -50,6 +53,9 @@ class Method:
     ``upper_bound``: plans on the hidden truth, so reports show it at Complete only.
     ``options``: the builder's settings for this method (e.g. NeSyRoConfig overrides).
     ``aliases``: ids older results databases used for it.
+    ``executes``: what reaches the world — ``"validated"``: only the calls its checks passed,
+    in order (the sandbox stops any other before it runs); ``"parsed"``: the calls the policy
+    parser read from the code, unchecked; ``"as-written"``: the code itself, unchecked.
     """
 
     id: str
@@ -61,6 +67,14 @@ class Method:
     upper_bound: bool = False
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     aliases: tuple[str, ...] = ()
+    executes: Literal["validated", "parsed", "as-written"] = "validated"
+
+    def __post_init__(self) -> None:
+        if self.executes not in EXECUTES:
+            raise ValueError(
+                f"method {self.id!r}: executes must be one of {', '.join(EXECUTES)}, "
+                f"got {self.executes!r}"
+            )
 
     def load(self) -> Builder:
         """Import the builder (``"module:Class.classmethod"`` or ``"module:function"``)."""
@@ -128,19 +142,20 @@ METHODS = MethodRegistry()
 _NESYRO = "nesyro.agent.pipeline:NeSyRo.build"
 for _m in (
     Method("cap", "CaP", "Code as Policies: generate once, execute as written",
-           "nesyro.agent.baselines:CodeAsPolicies.build"),
+           "nesyro.agent.baselines:CodeAsPolicies.build", executes="as-written"),
     Method("lemur", "CaP w/ Lemur",
            "CaP w/ Lemur: NeSyRo's Z3 verification loop only, no validation", _NESYRO,
            options=MappingProxyType({"use_lc": False, "use_csc": False})),
     Method("codesift", "CaP w/ CodeSift",
            "CaP w/ CodeSift: pylint, effect summary, semantic match, refinement",
-           "nesyro.agent.baselines:CodeSift.build", aliases=("cap-codesift",)),
+           "nesyro.agent.baselines:CodeSift.build", aliases=("cap-codesift",),
+           executes="as-written"),
     Method("llm-planner", "LLM-Planner",
            "LLM-Planner: re-plan after a failed action, executed prefix frozen",
-           "nesyro.agent.baselines:LLMPlanner.build"),
+           "nesyro.agent.baselines:LLMPlanner.build", executes="parsed"),
     Method("autogen", "AutoGen",
            "AutoGen: re-planning with a critic reviewing each plan against the observation",
-           "nesyro.agent.baselines:AutoGen.build"),
+           "nesyro.agent.baselines:AutoGen.build", executes="parsed"),
     Method("nesyro", "NeSyRo", "NeSyRo: verification + LC/CSC validation + safe probes",
            _NESYRO, uses_csc=True),
     Method("nesyro-no-lc", "NeSyRo w/o LC", "NeSyRo without Logic Confidence (CSC only)",

@@ -19,6 +19,8 @@ from dataclasses import asdict, dataclass, field
 from enum import StrEnum
 from typing import Any
 
+from nesyro.symbolic.calls import SkillCall
+
 SCHEMA = "nesyro.trace/1"
 
 
@@ -118,9 +120,13 @@ class PolicyNode:
     code: str = ""
     calls: list[str] = field(default_factory=list)
     executed: list[ExecutedStep] = field(default_factory=list)
+    #: the calls verification and validation passed (``calls`` as SkillCalls): a grounded
+    #: node's execution may make exactly these, in order. Not serialised: ``calls`` says it.
+    validated: tuple[SkillCall, ...] = field(default=(), repr=False)
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
+        d.pop("validated", None)
         d["probes"] = [{"at": n, "policy": child.to_json()} for n, child in self.probes]
         return d
 

@@ -176,6 +176,10 @@ class _Parser:
         self.budget = MAX_UNROLLED
         self.main: ast.FunctionDef | None = None
         self.main_used = False
+        #: loop variables whose loop has ended, by name -> the loop's line. Python keeps such a
+        #: name bound after its loop (to its last value); refusing every later use keeps the
+        #: parsed calls exactly the calls the code makes.
+        self.ended: dict[str, int] = {}
 
     # -- statements ------------------------------------------------------
     def module(self, tree: ast.Module) -> None:
@@ -285,22 +289,36 @@ class _Parser:
     def for_loop(self, node: ast.For, env: dict[str, _Value], where: _Where) -> None:
         if node.orelse:
             raise _err(node.orelse[0], "for-else is not allowed; write the calls out")
-        self.check_target(node.target)
+        self.check_target(node.target, env)
         values = self.iter_values(node.iter, env)
         for value in values:
             self.spend(node)
             scope = dict(env)
             self.bind(node.target, value, scope, node)
             self.block(node.body, scope, "loop")
+        for name in _target_names(node.target):
+            self.ended.setdefault(name, node.lineno)
 
-    def check_target(self, target: ast.expr) -> None:
+    def check_target(self, target: ast.expr, env: Mapping[str, _Value]) -> None:
         if isinstance(target, ast.Name):
-            if target.id in self.skills or target.id == "main":
-                raise _err(target, f"`{target.id}` is a skill; pick another loop variable name")
+            name = target.id
+            if name in self.skills or name == "main":
+                raise _err(target, f"`{name}` is a skill; pick another loop variable name")
+            if name in self.objects:
+                # After the loop the name would hold the loop's last object, not itself.
+                raise _err(
+                    target, f"`{name}` is an object; pick a loop variable name that is not one"
+                )
+            if name in env:
+                raise _err(
+                    target,
+                    f"`{name}` is already the variable of an enclosing loop; give the inner "
+                    "loop another variable name",
+                )
             return
         if isinstance(target, ast.Tuple | ast.List):
             for elt in target.elts:
-                self.check_target(elt)
+                self.check_target(elt, env)
             return
         raise _err(target, "loop variables must be plain names, e.g. `for obj in [a, b]:`")
 
@@ -406,6 +424,12 @@ class _Parser:
                         "loop over a literal list of objects instead",
                     )
                 return value
+            if node.id in self.ended:
+                raise _err(
+                    node,
+                    f"`{node.id}` is the loop variable of the loop at line "
+                    f"{self.ended[node.id]}; use it only inside that loop",
+                )
             if node.id in self.objects:
                 return node.id
             if node.id in self.skills:
@@ -435,6 +459,14 @@ class _Parser:
             skill = min(self.skills) if self.skills else "skill"
         n = self.skills.get(skill, 1)
         return f"{skill}({', '.join([self.example_object()] * n)})"
+
+
+def _target_names(target: ast.expr) -> list[str]:
+    if isinstance(target, ast.Name):
+        return [target.id]
+    if isinstance(target, ast.Tuple | ast.List):
+        return [n for elt in target.elts for n in _target_names(elt)]
+    return []
 
 
 def _did_you_mean(name: str, options: Iterable[str]) -> str:

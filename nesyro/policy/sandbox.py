@@ -14,7 +14,7 @@ import ast
 import keyword
 import sys
 import time
-from collections.abc import Callable, Collection, Mapping
+from collections.abc import Callable, Collection, Mapping, Sequence
 from dataclasses import dataclass
 from types import CodeType, FrameType, TracebackType
 from typing import Any, Literal
@@ -40,7 +40,11 @@ __all__ = [
     "run_policy",
 ]
 
-Status = Literal["ok", "refused", "step_budget", "timeout", "error"]
+#: ``unvalidated_call``: the code was about to make a call other than the next validated one
+#: (stopped before it reached the world); ``incomplete``: it ended before making them all.
+Status = Literal[
+    "ok", "refused", "step_budget", "timeout", "error", "unvalidated_call", "incomplete"
+]
 
 #: Default line budget per allowed skill call (loops and prints cost lines too).
 LINES_PER_STEP = 50
@@ -357,6 +361,11 @@ class _BadArgument(Exception):
     """A skill was called with something other than an object name."""
 
 
+class _Unvalidated(BaseException):
+    """The policy is about to make a call that is not the next validated one; BaseException
+    so that nothing between the call and the sandbox can swallow it."""
+
+
 def _one_line(text: str) -> str:
     text = " ".join(text.split())
     return text if len(text) <= _MSG_LIMIT else text[: _MSG_LIMIT - 3] + "..."
@@ -394,8 +403,10 @@ class _Run:
         max_steps: int,
         max_lines: int,
         time_limit_s: float,
+        expected: tuple[SkillCall, ...] | None = None,
     ) -> None:
         self.skills = skills
+        self.expected = expected
         self.objects = frozenset(objects)
         self.max_steps = max_steps
         self.max_lines = max_lines
@@ -441,10 +452,31 @@ class _Run:
                 raise _BadArgument(
                     f"line {line}: argument {i} of `{name}` must be an object name, got {arg!r}"
                 )
-        self.calls.append(SkillCall(name, tuple(str(a) for a in args), line))
+        made = SkillCall(name, tuple(str(a) for a in args), line)
+        if self.expected is not None:
+            self.check_validated(made)
+        self.calls.append(made)
         result = fn(*args)
         self.check_deadline(line)
         return result
+
+    def check_validated(self, made: SkillCall) -> None:
+        """The run-time half of "what runs is what was validated": the k-th call the code makes
+        must be the k-th validated call, or nothing more reaches the world."""
+        assert self.expected is not None
+        k = len(self.calls)
+        where = f"line {made.line}: " if made.line else ""
+        if k >= len(self.expected):
+            raise _Unvalidated(
+                f"{where}`{made}` would be call {k + 1}, but only {len(self.expected)} calls "
+                "were validated; stopped before it ran"
+            )
+        want = self.expected[k]
+        if (made.skill, made.args) != (want.skill, want.args):
+            raise _Unvalidated(
+                f"{where}`{made}` is not the validated call {k + 1} (`{want}`); stopped "
+                "before it ran"
+            )
 
     def check_deadline(self, line: int) -> None:
         if time.monotonic() > self.deadline:
@@ -485,12 +517,21 @@ class _Run:
             status, error = "timeout", str(e)
         except _BadArgument as e:
             status, error = "error", str(e)
+        except _Unvalidated as e:
+            status, error = "unvalidated_call", str(e)
         except Exception as e:
             line = _traceback_line(e.__traceback__)
             where = f"line {line}: " if line else ""
             status, error = "error", f"{where}{type(e).__name__}: {e}"
         finally:
             sys.settrace(previous)
+        expected = self.expected
+        if status == "ok" and expected is not None and len(self.calls) < len(expected):
+            status = "incomplete"
+            error = (
+                f"the code ended after {len(self.calls)} of the {len(expected)} validated "
+                f"calls; `{expected[len(self.calls)]}` never ran"
+            )
         return SandboxResult(
             tuple(self.calls), None if error is None else _one_line(error), status,
             tuple(self.output),
@@ -505,6 +546,7 @@ def run_policy(
     max_steps: int = 200,
     time_limit_s: float = 5.0,
     max_lines: int | None = None,
+    expected: Sequence[SkillCall] | None = None,
 ) -> SandboxResult:
     """Check, then execute policy code, calling the given skill callables.
 
@@ -513,6 +555,11 @@ def run_policy(
     without skill calls stop too; both end with status ``"step_budget"``.  The
     time limit is checked on every policy line and around every skill call, so
     a single skill that blocks is not interrupted.
+
+    ``expected``: the calls verification and validation passed. The code may then make
+    exactly these, in this order: a call that differs from the next one stops the run with
+    status ``"unvalidated_call"`` before the skill is invoked, so an answer whose text does
+    something other than what was validated never reaches the world.
     """
     for name in skills:
         if not name.isidentifier() or name.startswith("_") or name in _DENIED_NAMES:
@@ -527,4 +574,5 @@ def run_policy(
     tree = ast.fix_missing_locations(_StripImports().visit(tree))
     compiled = compile(tree, _FILENAME, "exec", dont_inherit=True)
     lines = LINES_PER_STEP * max_steps if max_lines is None else max_lines
-    return _Run(skills, objects, max_steps, lines, time_limit_s).execute(compiled)
+    want = None if expected is None else tuple(expected)
+    return _Run(skills, objects, max_steps, lines, time_limit_s, want).execute(compiled)

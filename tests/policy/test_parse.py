@@ -144,9 +144,10 @@ def test_range_loop_repeats_calls() -> None:
     assert [str(c) for c in policy.calls] == ["wipe(table)"] * 3
 
 
-def test_loop_variable_shadows_nothing_outside_loop() -> None:
+def test_a_loop_variable_is_refused_after_its_loop() -> None:
+    # Python keeps `o` bound to tomato_1 after the loop: refused, never read as another object
     err = error("for o in [tomato_1]:\n    pick(o)\npick(o)\n")
-    assert err.line == 3 and "unknown object `o`" in str(err)
+    assert err.line == 3 and "loop variable of the loop at line 1" in str(err)
 
 
 def test_unknown_skill_message() -> None:
