@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol, runtime_checkable
 
+from nesyro.llm.sanitize import sanitize_text
 from nesyro.policy.writer import CallUsage, WriterError, WriterErrorKind
 
 __all__ = [
@@ -37,7 +38,9 @@ Message = Mapping[str, str]
 class LLMError(WriterError):
     """An LLM call failed for good (after retries where retrying makes sense), in one line.
     ``kind`` (a :class:`~nesyro.policy.writer.WriterErrorKind` or its string value) says why;
-    ``attempts``: what a writer got before it failed (nothing is lost)."""
+    ``attempts``: what a writer got before it failed (nothing is lost). The message may quote
+    an endpoint, so it is sanitised and bounded (:data:`MAX_ERROR_CHARS`): printing or
+    storing it cannot fail."""
 
     def __init__(
         self,
@@ -45,7 +48,12 @@ class LLMError(WriterError):
         kind: WriterErrorKind | str = WriterErrorKind.WRITE,
         attempts: Sequence[CallUsage] = (),
     ) -> None:
-        super().__init__(" ".join(message.split()), kind, attempts)
+        text = " ".join(sanitize_text(message, max_chars=MAX_ERROR_CHARS).split())
+        super().__init__(text, kind, attempts)
+
+
+#: the longest LLMError message kept (characters)
+MAX_ERROR_CHARS = 2_000
 
 
 def check_max_tokens(max_tokens: int) -> int:

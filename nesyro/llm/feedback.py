@@ -11,6 +11,10 @@ whatever the model writes, the feedback names what a probe must look at.
 
 The probe-goal chooser is constrained the same way: the LLM picks among the unknown atoms the
 symbolic side found, and an answer naming none of them falls back to all of them.
+
+Every answer is sanitised and bounded (:data:`MAX_ANSWER_CHARS`) before it is read, and every
+pattern that reads one is linear in its length: no quantifier spans lines where a header is
+one line, and adjacent quantifiers over the same characters are possessive.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from typing import Protocol, runtime_checkable
 
 from nesyro.llm.chat import LLM, Completion
 from nesyro.llm.prompts import render
+from nesyro.llm.sanitize import sanitize_text
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
@@ -31,6 +36,7 @@ from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.spec import parse_goal
 
 __all__ = [
+    "MAX_ANSWER_CHARS",
     "PARTS",
     "CSCFeedback",
     "CodeSiftVerdict",
@@ -49,6 +55,16 @@ __all__ = [
 ]
 
 PARTS = ("Problem Identification", "Justification", "Proposed Solutions", "Additional Notes")
+#: the longest feedback, probe-goal or review answer read (characters); the rest is cut
+MAX_ANSWER_CHARS = 20_000
+#: the most probe targets read from one answer, and the longest name of one
+_MAX_TARGETS = 100
+_MAX_TARGET_CHARS = 200
+
+
+def _answer_text(c: Completion) -> str:
+    """An answer's text made safe to read, print and put in a prompt, and bounded."""
+    return sanitize_text(c.text, max_chars=MAX_ANSWER_CHARS)
 
 
 # -- context -------------------------------------------------------------------------------
@@ -196,10 +212,12 @@ class FeedbackParts:
         )
 
 
+# A header is one line: the leading run may not cross a newline (``[\s…]*`` at every line
+# start of a text of blank lines is quadratic); runs that follow one another are possessive.
 _HEADER = re.compile(
-    r"^[\s#>*_-]*([1-4])\s*[.):]\s*[*_]*\s*"
-    r"(problem identification|justification|proposed solutions?|additional notes)[*_]*"
-    r"(?:\s*\([^)\n]*\))?[*_]*\s*[:\-–]?[*_]*",
+    r"^[ \t#>*_-]*+([1-4])\s*+[.):]\s*+[*_]*+\s*+"
+    r"(problem identification|justification|proposed solutions?|additional notes)[*_]*+"
+    r"(?:\s*+\([^)\n]*+\))?[*_]*+\s*+[:\-–]?[*_]*+",
     re.IGNORECASE | re.MULTILINE,
 )
 
@@ -304,7 +322,8 @@ class LLMFeedback:
             [{"role": "user", "content": prompt}], self.max_tokens, role="csc_feedback"
         )
         self.answers.append(c)
-        found = parse_four_parts(c.text)
+        text = _answer_text(c)
+        found = parse_four_parts(text)
         fallback = _symbolic_parts(ctx)
         values = [fallback.problem, fallback.justification, fallback.solutions, fallback.notes]
         filled = []
@@ -313,9 +332,9 @@ class LLMFeedback:
                 values[i] = found[i + 1]
             elif i < 3:
                 filled.append(PARTS[i])
-        if not found and c.text.strip():
+        if not found and text.strip():
             # unstructured answer: keep it as a note, the facts carry the structure
-            values[3] = " ".join(c.text.split())[:500]
+            values[3] = " ".join(text.split())[:500]
         # the symbolic facts are always appended to the notes: probes need the atoms
         if ctx.unknown and not any(a in " ".join(values) for a in ctx.unknown):
             values[3] = (
@@ -367,7 +386,7 @@ class LLMProbeGoal:
             [{"role": "user", "content": prompt}], self.max_tokens, role="probe_goal"
         )
         self.answers.append(c)
-        chosen = _targets(c.text, candidates)
+        chosen = _targets(_answer_text(c), candidates)
         self.last_fallback = not chosen
         return chosen or tuple(candidates)
 
@@ -379,6 +398,7 @@ def targets_in(text: str, candidates: Sequence[Atom]) -> tuple[Atom, ...]:
 
 
 def _targets(text: str, candidates: Sequence[Atom]) -> tuple[Atom, ...]:
+    text = sanitize_text(text, max_chars=MAX_ANSWER_CHARS)
     allowed = {str(a).replace(" ", ""): a for a in candidates}
     names: list[str] = []
     start = text.find("{")
@@ -386,8 +406,12 @@ def _targets(text: str, candidates: Sequence[Atom]) -> tuple[Atom, ...]:
         try:
             value, _ = json.JSONDecoder().raw_decode(text, start)
             if isinstance(value, dict) and isinstance(value.get("targets"), list):
-                names = [str(t) for t in value["targets"]]
-        except json.JSONDecodeError:
+                names = [
+                    t
+                    for t in (str(x) for x in value["targets"][:_MAX_TARGETS])
+                    if len(t) <= _MAX_TARGET_CHARS
+                ]
+        except (json.JSONDecodeError, RecursionError):  # not JSON, or nested too deeply
             pass
     if not names:  # no JSON: any candidate written out in the text, in order of appearance
         flat = text.replace(" ", "")
@@ -430,7 +454,7 @@ def codesift_review(
     """CodeSift's LLM checks: summarise the code's functionality, then match the summary
     against the instruction (similarity score, mismatches, exact or not, refinement
     feedback). The static syntax check is the policy parser's job."""
-    summary = llm.complete(
+    summary_answer = llm.complete(
         [
             {
                 "role": "user",
@@ -439,8 +463,9 @@ def codesift_review(
         ],
         max_tokens,
         role="codesift_summary",
-    ).text.strip()
-    raw = llm.complete(
+    )
+    summary = _answer_text(summary_answer).strip()
+    match_answer = llm.complete(
         [
             {
                 "role": "user",
@@ -455,14 +480,19 @@ def codesift_review(
         ],
         max_tokens,
         role="codesift_match",
-    ).text
+    )
+    raw = _answer_text(match_answer)
     score_m = re.search(
-        r"similarity score\s*(?:\([^)\n]*\))?[\s:*_-]*([0-9]+(?:\.[0-9]+)?)", raw, re.IGNORECASE
+        r"similarity score(?:\s*+\([^)\n]*+\))?[\s:*_-]*+([0-9]++(?:\.[0-9]+)?)",
+        raw,
+        re.IGNORECASE,
     )
     score = min(10.0, float(score_m.group(1))) if score_m else None
     exact_m = re.search(r"exact implementation[^a-z]*(yes|no)", raw, re.IGNORECASE)
+    # ``\n[ \t]*\d\.`` (not ``\n\s*``): tried at every newline, a run of blank lines must not
+    # be rescanned from each of them
     mism_m = re.search(
-        r"functional mismatches?\s*:?(.*?)(?:\n\s*\d\.|\Z)", raw, re.IGNORECASE | re.DOTALL
+        r"functional mismatches?\s*+:?(.*?)(?:\n[ \t]*+\d\.|\Z)", raw, re.IGNORECASE | re.DOTALL
     )
     mismatches: tuple[str, ...] = ()
     if mism_m:
@@ -508,9 +538,10 @@ def autogen_critique(
         code=code,
         execution_feedback=execution_feedback or "(none)",
     )
-    text = llm.complete([{"role": "user", "content": prompt}], max_tokens, role="critic").text
-    verdict = re.search(r"verdict\s*:?\s*\**\s*(approve|revise)", text, re.IGNORECASE)
-    probs = re.search(r"problems?\s*:?(.*?)(?:\n\s*\d\.|\Z)", text, re.IGNORECASE | re.DOTALL)
+    c = llm.complete([{"role": "user", "content": prompt}], max_tokens, role="critic")
+    text = _answer_text(c)
+    verdict = re.search(r"verdict\s*+:?\s*+\**+\s*+(approve|revise)", text, re.IGNORECASE)
+    probs = re.search(r"problems?\s*+:?(.*?)(?:\n[ \t]*+\d\.|\Z)", text, re.IGNORECASE | re.DOTALL)
     items: tuple[str, ...] = ()
     if probs:
         lines = [ln.strip(" -*\t") for ln in probs.group(1).splitlines()]

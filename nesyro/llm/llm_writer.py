@@ -7,6 +7,12 @@ message (bounded). Every attempt is kept on the result's ``attempts``; an answer
 unusable is returned, not raised, so verification records it as a failed round with its
 feedback and its tokens are counted. It talks to any :class:`~nesyro.llm.chat.LLM`; without
 one it builds an :class:`~nesyro.llm.openai_backend.OpenAIChat` from the transport arguments.
+
+An answer is not trusted: its text is sanitised (:func:`~nesyro.llm.sanitize.sanitize_text`)
+whatever :class:`LLM` gave it, and held to :class:`AnswerLimits` — the answer's size and
+lines before it is parsed, the code's after. An answer over a limit is a failed attempt whose
+one-line problem is fed back like any other; only a bounded excerpt of it goes back into the
+conversation.
 """
 
 from __future__ import annotations
@@ -19,9 +25,59 @@ from nesyro.llm.chat import LLM, EpisodicLLM, LLMError, check_max_tokens
 from nesyro.llm.openai_backend import OpenAIChat
 from nesyro.llm.parsing import ParsedAnswer, parse_answer, retry_message
 from nesyro.llm.prompts import render, spec_fields_text
+from nesyro.llm.sanitize import sanitize_text
 from nesyro.policy.writer import WriteRequest, WriterError, WriteResult
 
-__all__ = ["Attempt", "LLMWriteResult", "OpenAIWriter"]
+__all__ = ["AnswerLimits", "Attempt", "LLMWriteResult", "OpenAIWriter"]
+
+#: how much of an answer over the limits is sent back to the model with its problem
+_ECHO_CHARS = 2_000
+
+
+@dataclass(frozen=True)
+class AnswerLimits:
+    """Bounds on one writer answer. ``max_answer_chars`` / ``max_answer_lines``: the whole
+    answer, checked before parsing (reasoning included: a model that rambles is told to stop);
+    ``max_code_chars`` / ``max_code_lines``: the policy code taken from it (a policy is a few
+    dozen skill calls; thousands are a runaway answer, not a plan)."""
+
+    max_answer_chars: int = 200_000
+    max_answer_lines: int = 5_000
+    max_code_chars: int = 20_000
+    max_code_lines: int = 500
+
+    def __post_init__(self) -> None:
+        for name in ("max_answer_chars", "max_answer_lines", "max_code_chars", "max_code_lines"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+    def answer_problem(self, text: str) -> str | None:
+        """Why a (sanitised) answer is too big to parse, in one line; None if it is not."""
+        lines = text.count("\n") + 1
+        if len(text) > self.max_answer_chars:
+            size = f"{len(text)} characters long, over the limit of {self.max_answer_chars}"
+        elif lines > self.max_answer_lines:
+            size = f"{lines} lines long, over the limit of {self.max_answer_lines}"
+        else:
+            return None
+        return (
+            f"the answer was {size}: reply with only the JSON specification and the policy "
+            "code, without long explanations"
+        )
+
+    def code_problem(self, code: str) -> str | None:
+        """Why the extracted policy code is too big, in one line; None if it is not."""
+        lines = code.count("\n") + (0 if code.endswith("\n") else 1) if code else 0
+        if len(code) > self.max_code_chars:
+            size = f"{len(code)} characters long, over the limit of {self.max_code_chars}"
+        elif lines > self.max_code_lines:
+            size = f"{lines} lines long, over the limit of {self.max_code_lines}"
+        else:
+            return None
+        return (
+            f"the policy code was {size}: write only the skill calls the task needs, one per line"
+        )
 
 
 @dataclass(frozen=True)
@@ -57,7 +113,7 @@ class OpenAIWriter:
     arguments are ignored. ``max_spec_retries``: follow-up messages per ``write`` when the
     answer is empty or its spec or code is unusable. ``cot``: first ask for T_spec alone with
     the chain-of-thought prompt ``cot_spec`` (l_cot), then for the code in the same
-    conversation.
+    conversation. ``limits``: bounds on an answer and its code (:class:`AnswerLimits`).
     """
 
     def __init__(
@@ -75,6 +131,7 @@ class OpenAIWriter:
         llm: LLM | None = None,
         max_spec_retries: int = 2,
         cot: bool = False,
+        limits: AnswerLimits | None = None,
     ) -> None:
         self.max_tokens = check_max_tokens(max_tokens)
         if max_spec_retries < 0:
@@ -84,6 +141,7 @@ class OpenAIWriter:
         )
         self.max_spec_retries = max_spec_retries
         self.cot = cot
+        self.limits = limits or AnswerLimits()
         self.name = self.llm.name
         #: every attempt of this episode (``start_episode`` clears it)
         self.log: list[Attempt] = []
@@ -117,9 +175,9 @@ class OpenAIWriter:
         finally:
             self.log.extend(attempts)
         return LLMWriteResult(
-            code=parsed.code,
-            spec_json=spec_json or parsed.spec_json,
-            raw=attempts[-1].answer,
+            code=sanitize_text(parsed.code, max_chars=None),
+            spec_json=sanitize_text(spec_json or parsed.spec_json, max_chars=None),
+            raw=sanitize_text(attempts[-1].answer, max_chars=None),
             writer=self.name,
             prompt_tokens=sum(a.prompt_tokens for a in attempts),
             completion_tokens=sum(a.completion_tokens for a in attempts),
@@ -145,21 +203,20 @@ class OpenAIWriter:
             c = self.llm.complete(
                 messages, self.max_tokens, role=role if i == 0 else role + "_retry"
             )
-            text = c.text
-            if spec_json:  # CoT: the spec came earlier; judge the code against it
-                text = f"```json\n{spec_json}\n```\n{c.text}"
-            parsed = parse_answer(text, need_code=need_code)
+            answer = sanitize_text(c.text, max_chars=None)  # bounded below, after measuring
+            parsed, over = self._parse(answer, spec_json, need_code)
+            kept = sanitize_text(answer, max_chars=self.limits.max_answer_chars)
             attempts.append(
                 Attempt(
                     len(attempts),
                     role if i == 0 else role + "_retry",
                     request_text,
-                    c.text,
+                    kept,
                     parsed.problem or "",
                     c.prompt_tokens,
                     c.completion_tokens,
                     c.seconds,
-                    c.finish_reason,
+                    sanitize_text(c.finish_reason, max_chars=64),
                     c.retries,
                 )
             )
@@ -171,11 +228,28 @@ class OpenAIWriter:
             follow = retry_message(
                 parsed.problem or "", cut_off=c.finish_reason == "length", part=part
             )
-            messages.append({"role": "assistant", "content": c.text or "(no answer)"})
+            # an answer over the limits goes back as an excerpt: the problem says the rest
+            echo = sanitize_text(answer, max_chars=_ECHO_CHARS) if over else answer
+            messages.append({"role": "assistant", "content": echo or "(no answer)"})
             messages.append({"role": "user", "content": follow})
             request_text = follow
         assert parsed is not None
         return parsed
+
+    def _parse(self, answer: str, spec_json: str, need_code: bool) -> tuple[ParsedAnswer, bool]:
+        """Parse a sanitised answer within the limits; ``(parsed, over a limit)``. An answer
+        over them is a problem, and is not parsed at all when it is too big to."""
+        problem = self.limits.answer_problem(answer)
+        if problem is not None:
+            return ParsedAnswer("", "", None, problem), True
+        text = answer
+        if spec_json:  # CoT: the spec came earlier; judge the code against it
+            text = f"```json\n{spec_json}\n```\n{answer}"
+        parsed = parse_answer(text, need_code=need_code)
+        problem = self.limits.code_problem(parsed.code) if need_code else None
+        if problem is not None:  # the code is dropped: it never reaches the policy parser
+            return ParsedAnswer("", parsed.spec_json, parsed.spec, parsed.problem or problem), True
+        return parsed, False
 
     def _cot_spec(
         self, request: WriteRequest, messages: list[dict[str, str]], attempts: list[Attempt]
@@ -184,5 +258,8 @@ class OpenAIWriter:
         text = render("cot_spec", task_prompt=request.prompt, spec_fields=spec_fields_text())
         messages.append({"role": "user", "content": text})
         parsed = self._ask(messages, attempts, "cot_spec", "(cot_spec prompt)", need_code=False)
-        messages.append({"role": "assistant", "content": attempts[-1].answer or "(no answer)"})
+        last = attempts[-1].answer
+        if parsed.spec is None and len(last) > _ECHO_CHARS:  # an unusable answer: an excerpt
+            last = sanitize_text(last, max_chars=_ECHO_CHARS)
+        messages.append({"role": "assistant", "content": last or "(no answer)"})
         return parsed.spec_json if parsed.spec is not None else ""

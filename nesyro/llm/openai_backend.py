@@ -13,39 +13,235 @@ scorer share one transport and one set of failure rules:
   ``complete(messages, max_tokens)`` -> :class:`~nesyro.llm.chat.Completion` (text, tokens from
   ``usage``, seconds, model). ``max_tokens`` is always sent and bounded: a llama.cpp server
   reads 0 or a missing value as "until the context is full".
+
+The endpoint is not trusted. A body is read up to ``max_body_bytes`` (and within
+``timeout_s`` in all, so a server that drips bytes cannot hold a call), decoded as UTF-8 with
+bad bytes replaced, refused if its JSON nests deeper than :data:`MAX_JSON_DEPTH` (checked by a
+linear scan before ``json.loads``), and validated by a pydantic model of its shape
+(:class:`ChatBody`, :class:`CompletionsBody`), a cassette's replayed bodies too. Whatever is
+wrong is one :class:`~nesyro.llm.chat.LLMError` of kind ``response`` (non-fatal: a failed
+attempt, never a crash). Token counts that are not integers read as 0, huge ones are clamped;
+every answer text goes through :func:`~nesyro.llm.sanitize.sanitize_text`.
 """
 
 from __future__ import annotations
 
 import email.utils
+import importlib
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
 from nesyro.llm.cassette import Cassette
 from nesyro.llm.chat import Completion, Kind, LLMError, Message, UsageLog, check_max_tokens
+from nesyro.llm.sanitize import (
+    DEFAULT_MAX_CHARS,
+    json_nesting_depth,
+    repair_surrogates,
+    safe_tree,
+    sanitize_text,
+    tree_depth,
+)
 
 __all__ = [
+    "MAX_BODY_BYTES",
+    "MAX_JSON_DEPTH",
     "OPENAI_INSTALL_HINT",
+    "ChatBody",
+    "CompletionsBody",
     "EndpointResponse",
     "OpenAIChat",
     "OpenAIEndpoint",
+    "validate_body",
 ]
 
 OPENAI_INSTALL_HINT = 'pip install "nesyro[openai]"'
 _MAX_MESSAGE = 240
+#: the largest response body read (bytes); a longer one is a malformed response
+MAX_BODY_BYTES = 4 * 1024 * 1024
+#: the deepest JSON nesting a response body may have (real ones nest 4-6 levels)
+MAX_JSON_DEPTH = 64
+#: the largest token count believed; a larger one is clamped to it
+MAX_TOKEN_COUNT = 2**31 - 1
+_CHUNK = 64 * 1024
+
+
+# -- response bodies -----------------------------------------------------------------------
+def _token_count(value: Any) -> int:
+    """A token count as an endpoint may send it: a non-negative int, clamped; anything else
+    (missing, text, a bool, a float that is not finite) is 0, never an error."""
+    if isinstance(value, bool):
+        return 0
+    if isinstance(value, int):
+        return max(0, min(value, MAX_TOKEN_COUNT))
+    if isinstance(value, float) and math.isfinite(value):
+        return max(0, min(int(value), MAX_TOKEN_COUNT))
+    return 0
+
+
+def _mapping_or_none(value: Any) -> Any:
+    """Usage of the wrong shape is no usage (its counts are 0), not a failed call."""
+    return value if isinstance(value, dict) else None
+
+
+def _short_str_or_none(value: Any) -> str | None:
+    """A name the server reports about itself: text, one line, bounded; else nothing."""
+    return sanitize_text(value, max_chars=200) if isinstance(value, str) else None
+
+
+TokenCount = Annotated[int, BeforeValidator(_token_count)]
+
+
+class _Body(BaseModel):
+    """A part of a response body: fields it does not name are ignored (servers add many)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+
+class Usage(_Body):
+    prompt_tokens: TokenCount = 0
+    completion_tokens: TokenCount = 0
+    total_tokens: TokenCount = 0
+
+
+class ContentPart(_Body):
+    """One part of a multi-part message content (only ``text`` parts carry text)."""
+
+    type: str = "text"
+    text: str = ""
+
+
+class ChatMessage(_Body):
+    role: str | None = None
+    content: str | list[ContentPart | str] | None = None
+
+    def text(self) -> str:
+        """The content as one text: the parts' texts joined."""
+        if self.content is None:
+            return ""
+        if isinstance(self.content, str):
+            return self.content
+        return "".join(p if isinstance(p, str) else p.text for p in self.content)
+
+
+class ChatChoice(_Body):
+    message: ChatMessage | None = None
+    finish_reason: str | None = None
+
+
+class ChatBody(_Body):
+    """A ``chat.completion`` body: at least one choice; the rest may be missing."""
+
+    choices: list[ChatChoice] = Field(min_length=1)
+    usage: Annotated[Usage | None, BeforeValidator(_mapping_or_none)] = None
+    model: Annotated[str | None, BeforeValidator(_short_str_or_none)] = None
+
+
+class EchoLogprobs(_Body):
+    """The legacy completions ``logprobs`` object (what the CSC scorer reads)."""
+
+    tokens: list[str] | None = None
+    token_logprobs: list[float | None] | None = None
+    text_offset: list[int] | None = None
+
+
+def _logprobs_or_none(value: Any) -> Any:
+    return value if isinstance(value, dict) else None
+
+
+class CompletionChoice(_Body):
+    text: str | None = None
+    finish_reason: str | None = None
+    logprobs: Annotated[EchoLogprobs | None, BeforeValidator(_logprobs_or_none)] = None
+
+
+class CompletionsBody(_Body):
+    """A ``text_completion`` body: at least one choice; the rest may be missing."""
+
+    choices: list[CompletionChoice] = Field(min_length=1)
+    usage: Annotated[Usage | None, BeforeValidator(_mapping_or_none)] = None
+    model: Annotated[str | None, BeforeValidator(_short_str_or_none)] = None
+
+
+def _validation_reason(e: ValidationError) -> str:
+    """The first thing wrong with a body, in a few words."""
+    errors = e.errors(include_url=False)
+    if not errors:
+        return "invalid body"
+    first = errors[0]
+    loc = first.get("loc", ())
+    if loc == ("choices",) and first.get("type") == "missing":
+        return "no choices"
+    if loc == ("choices",) and first.get("type") == "too_short":
+        return "empty choices"
+    where = ""
+    for part in loc:
+        where += f"[{part}]" if isinstance(part, int) else (f".{part}" if where else str(part))
+    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    return _one_line(f"{where or 'body'}: {first.get('msg', 'invalid')}{more}", 160)
+
+
+def validate_body(
+    data: Any, kind: Kind, what: str, max_depth: int = MAX_JSON_DEPTH
+) -> tuple[dict[str, Any], ChatBody | CompletionsBody]:
+    """A decoded body checked and made safe: ``(data, model)``, where ``data`` has its lone
+    surrogates repaired and integers clamped (so it can be stored and printed) and ``model``
+    is its validated shape; :class:`LLMError` (kind ``response``) if it has the wrong shape."""
+    if tree_depth(data, max_depth) > max_depth:
+        raise LLMError(
+            f"malformed response to the {what}: JSON nested deeper than {max_depth} levels",
+            "response",
+        )
+    if not isinstance(data, dict):
+        raise LLMError(
+            f"malformed response to the {what}: the body is not a JSON object", "response"
+        )
+    safe: dict[str, Any] = safe_tree(data)
+    model_type = ChatBody if kind == "chat" else CompletionsBody
+    try:
+        body = model_type.model_validate(safe)
+    except ValidationError as e:
+        raise LLMError(
+            f"malformed response to the {what}: {_validation_reason(e)}", "response"
+        ) from None
+    return safe, body
 
 
 # -- transport -----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class EndpointResponse:
+    """One validated answer: ``data`` the (safe) JSON body, ``body`` its validated shape."""
+
     data: dict[str, Any]
     seconds: float
     retries: int
     replayed: bool
+    body: ChatBody | CompletionsBody | None = None
+
+
+class _BodyBroken(Exception):
+    """The connection failed while the body was read (retried like a connection error)."""
+
+
+def _http_errors() -> tuple[tuple[type[BaseException], ...], tuple[type[BaseException], ...]]:
+    """(timeouts, other transport errors) of the HTTP library the openai client uses (httpx,
+    or httpx2 in newer clients): errors while a streamed body is read are raised by it."""
+    timeouts: list[type[BaseException]] = []
+    others: list[type[BaseException]] = []
+    for name in ("httpx2", "httpx"):
+        try:
+            mod = importlib.import_module(name)
+        except ImportError:
+            continue
+        timeouts.append(mod.TimeoutException)
+        others += [mod.HTTPError, mod.StreamError]
+    return tuple(timeouts), tuple(others)
 
 
 def _one_line(text: str, limit: int = _MAX_MESSAGE) -> str:
@@ -125,15 +321,20 @@ class OpenAIEndpoint:
         max_retry_after_s: float = 60.0,
         sleep: Callable[[float], None] = time.sleep,
         official: bool | None = None,
+        max_body_bytes: int = MAX_BODY_BYTES,
     ) -> None:
         """``official``: whether this is OpenAI's own API (None = decide by ``base_url``);
-        pass it when replaying without a base URL so requests keep their shape."""
+        pass it when replaying without a base URL so requests keep their shape.
+        ``max_body_bytes``: a longer response body is a malformed response."""
         if not model:
             raise ValueError("a model name is required")
         if timeout_s <= 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s}")
         if max_retries < 0:
             raise ValueError(f"max_retries must be >= 0, got {max_retries}")
+        if max_body_bytes < 1:
+            raise ValueError(f"max_body_bytes must be positive, got {max_body_bytes}")
+        self.max_body_bytes = max_body_bytes
         self.model = model
         self.base_url = base_url.rstrip("/") if base_url else None
         self.api_key = api_key
@@ -196,14 +397,23 @@ class OpenAIEndpoint:
         """Send ``params`` (everything but ``model``) to the chat or completions API."""
         cassette = self.cassette
         if cassette is not None and cassette.replaying:
-            rec = cassette.lookup(kind, self.model, params)
-            return EndpointResponse(rec.response, rec.seconds, 0, True)
-        data, seconds, retries = self._send(kind, params)
+            what = f"{kind} request replayed from {cassette.path} (model {self.model!r})"
+            try:
+                rec = cassette.lookup(kind, self.model, params)
+            except RecursionError:
+                raise LLMError(
+                    f"malformed response to the {what}: JSON nested too deeply", "response"
+                ) from None
+            data, body = validate_body(rec.response, kind, what)
+            return EndpointResponse(data, rec.seconds, 0, True, body)
+        data, body, seconds, retries = self._send(kind, params)
         if cassette is not None:
             cassette.store(kind, self.model, params, data, seconds)
-        return EndpointResponse(data, seconds, retries, False)
+        return EndpointResponse(data, seconds, retries, False, body)
 
-    def _send(self, kind: Kind, params: Mapping[str, Any]) -> tuple[dict[str, Any], float, int]:
+    def _send(
+        self, kind: Kind, params: Mapping[str, Any]
+    ) -> tuple[dict[str, Any], ChatBody | CompletionsBody, float, int]:
         import openai
 
         client = self.client()
@@ -214,9 +424,13 @@ class OpenAIEndpoint:
             t0 = time.perf_counter()
             wait: float | None = None
             try:
-                raw = api.with_raw_response.create(model=self.model, **params)
+                with api.with_streaming_response.create(model=self.model, **params) as raw:
+                    body = self._read_body(raw, t0, what)
                 seconds = time.perf_counter() - t0
-                return self._decode(raw.text, what), seconds, attempt
+                data, model = self._decode(body, what, kind)
+                return data, model, seconds, attempt
+            except _BodyBroken as e:
+                last, code = f"the answer from {self.where} broke off: {e}", "connection"
             except openai.APITimeoutError:
                 raise LLMError(
                     f"{what} timed out: no answer within {self.timeout_s:g} s "
@@ -276,27 +490,63 @@ class OpenAIEndpoint:
             self.sleep(wait)
             attempt += 1
 
-    def _decode(self, text: str, what: str) -> dict[str, Any]:
+    def _too_big(self, what: str) -> LLMError:
+        return LLMError(
+            f"malformed response to the {what}: the body is over {self.max_body_bytes} bytes",
+            "response",
+        )
+
+    def _read_body(self, raw: Any, t0: float, what: str) -> bytes:
+        """The body, read chunk by chunk: at most ``max_body_bytes`` and within ``timeout_s``
+        from the request's start (a per-read timeout alone lets a dripping server hold on)."""
+        declared = str(raw.headers.get("content-length") or "")
+        if declared.isdigit() and len(declared) < 20 and int(declared) > self.max_body_bytes:
+            raise self._too_big(what)
+        timeouts, broken = _http_errors()
+        buf = bytearray()
+        try:
+            for chunk in raw.iter_bytes(_CHUNK):
+                buf += chunk
+                if len(buf) > self.max_body_bytes:
+                    raise self._too_big(what)
+                if time.perf_counter() - t0 > self.timeout_s:
+                    raise LLMError(
+                        f"{what} timed out: the answer took more than {self.timeout_s:g} s "
+                        "to arrive (raise the timeout, or lower max_tokens)",
+                        "timeout",
+                    )
+        except timeouts:
+            raise LLMError(
+                f"{what} timed out: no answer within {self.timeout_s:g} s "
+                "(raise the timeout, or lower max_tokens)",
+                "timeout",
+            ) from None
+        except broken as e:
+            raise _BodyBroken(_one_line(str(e) or type(e).__name__, 120)) from None
+        return bytes(buf)
+
+    def _decode(
+        self, body: bytes | str, what: str, kind: Kind = "chat"
+    ) -> tuple[dict[str, Any], ChatBody | CompletionsBody]:
+        """A body as validated data (see :func:`validate_body`); never raises anything but a
+        ``response`` :class:`LLMError`, whatever the bytes."""
+        if len(body) > self.max_body_bytes:
+            raise self._too_big(what)
+        text = body.decode("utf-8-sig", errors="replace") if isinstance(body, bytes) else body
+        if json_nesting_depth(text, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+            raise LLMError(
+                f"malformed response to the {what}: JSON nested deeper than "
+                f"{MAX_JSON_DEPTH} levels",
+                "response",
+            )
         try:
             data = json.loads(text)
-        except (json.JSONDecodeError, TypeError):
+        except (ValueError, RecursionError):  # JSONDecodeError, an over-long integer literal
+            snippet = sanitize_text(_one_line(text, 60), max_chars=60)
             raise LLMError(
-                f"malformed response to the {what}: not JSON ({_one_line(text or '', 60)!r})",
-                "response",
+                f"malformed response to the {what}: not JSON ({snippet!r})", "response"
             ) from None
-        if not isinstance(data, dict) or not isinstance(data.get("choices"), list):
-            raise LLMError(f"malformed response to the {what}: no choices", "response")
-        if not data["choices"]:
-            raise LLMError(f"malformed response to the {what}: empty choices", "response")
-        return data
-
-
-def _usage(data: Mapping[str, Any]) -> tuple[int, int]:
-    usage = data.get("usage") or {}
-    try:
-        return int(usage.get("prompt_tokens") or 0), int(usage.get("completion_tokens") or 0)
-    except (TypeError, ValueError):
-        return 0, 0
+        return validate_body(data, kind, what)
 
 
 # -- chat ----------------------------------------------------------------------------------
@@ -317,8 +567,13 @@ class OpenAIChat:
         seed: int | None = None,
         usage: UsageLog | None = None,
         endpoint: OpenAIEndpoint | None = None,
+        max_text_chars: int = DEFAULT_MAX_CHARS,
         **endpoint_options: Any,
     ) -> None:
+        """``max_text_chars``: the bound on one answer's text (cut with a marker beyond it)."""
+        if max_text_chars < 1:
+            raise ValueError(f"max_text_chars must be positive, got {max_text_chars}")
+        self.max_text_chars = max_text_chars
         self.endpoint = endpoint or OpenAIEndpoint(
             model,
             base_url=base_url,
@@ -342,8 +597,14 @@ class OpenAIChat:
     def params(
         self, messages: Sequence[Message], max_tokens: int, stop: Sequence[str] = ()
     ) -> dict[str, Any]:
-        """The request body (without model): what is sent and what a cassette is keyed by."""
-        body: dict[str, Any] = {"messages": [dict(m) for m in messages]}
+        """The request body (without model): what is sent and what a cassette is keyed by.
+        Lone surrogates in a message (nothing else) are repaired: they cannot be encoded."""
+        body: dict[str, Any] = {
+            "messages": [
+                {k: repair_surrogates(v) if isinstance(v, str) else v for k, v in m.items()}
+                for m in messages
+            ]
+        }
         token_field = "max_completion_tokens" if self.endpoint.official else "max_tokens"
         body[token_field] = check_max_tokens(max_tokens)
         if self.temperature is not None:
@@ -365,21 +626,20 @@ class OpenAIChat:
         if not messages:
             raise ValueError("messages must not be empty")
         resp = self.endpoint.request("chat", self.params(messages, max_tokens, stop))
-        choice = resp.data["choices"][0] or {}
-        message = choice.get("message") or {}
-        text = message.get("content") or ""
-        if not isinstance(text, str):
-            text = "".join(
-                str(p.get("text", "")) for p in text if isinstance(p, dict)
-            )  # content parts
-        prompt_tokens, completion_tokens = _usage(resp.data)
+        body = resp.body
+        if not isinstance(body, ChatBody):  # a response made elsewhere: validate it here
+            _, body = validate_body(resp.data, "chat", f"chat request to {self.endpoint.where}")
+        assert isinstance(body, ChatBody)
+        choice = body.choices[0]
+        text = choice.message.text() if choice.message is not None else ""
+        usage = body.usage or Usage()
         c = Completion(
-            text,
-            prompt_tokens,
-            completion_tokens,
+            sanitize_text(text, max_chars=self.max_text_chars),
+            usage.prompt_tokens,
+            usage.completion_tokens,
             resp.seconds,
-            str(resp.data.get("model") or self.model),
-            str(choice.get("finish_reason") or ""),
+            body.model or self.model,
+            sanitize_text(choice.finish_reason or "", max_chars=64),
             resp.retries,
             resp.replayed,
         )

@@ -8,6 +8,11 @@ and says, in one line that can go straight back to the model, what is missing or
 spec is validated with :meth:`TaskSpec.parse_json` here (structure only: whether its names
 exist in the domain is verification's job); the code is only extracted — the policy parser and
 Z3 verification judge it, with their own feedback.
+
+Every scan here is linear in the answer's length, whatever it holds (a megabyte of unclosed
+fences or ``<think>`` tags included): fences are found by a hand-written scanner, not a
+regular expression that backtracks, and JSON nested too deeply to decode is a problem to
+feed back, not a ``RecursionError``.
 """
 
 from __future__ import annotations
@@ -17,9 +22,11 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
+from nesyro.llm.sanitize import json_nesting_depth
 from nesyro.symbolic.spec import SpecError, TaskSpec
 
 __all__ = [
+    "MAX_SPEC_DEPTH",
     "ParsedAnswer",
     "extract_code",
     "extract_spec_json",
@@ -28,7 +35,9 @@ __all__ = [
     "strip_reasoning",
 ]
 
-_FENCE = re.compile(r"```[ \t]*([A-Za-z0-9_+-]*)[^\n]*\n(.*?)(?:```|\Z)", re.DOTALL)
+#: the deepest a T_spec's JSON may nest (a real one nests 3 levels)
+MAX_SPEC_DEPTH = 32
+_LANG = re.compile(r"[ \t]*+([A-Za-z0-9_+-]*+)")
 _THINK = re.compile(r"<think>.*?(?:</think>|\Z)", re.DOTALL | re.IGNORECASE)
 _SPECIAL = re.compile(r"<(?:end_of_turn|start_of_turn|eos|bos|\|im_end\||\|im_start\||/s)>")
 _PY_LANGS = {"python", "py", "python3", "py3"}
@@ -61,8 +70,53 @@ def strip_reasoning(text: str) -> str:
     return _SPECIAL.sub("", _THINK.sub("", text))
 
 
+@dataclass(frozen=True)
+class _Fence:
+    """One fenced block: its span in the text (fences included), language and body."""
+
+    start: int
+    end: int
+    lang: str
+    body: str
+
+
+def _fence_spans(text: str) -> list[_Fence]:
+    """Every ```-fenced block, in one left-to-right pass (each character is looked at a
+    bounded number of times): an opening ``` needs a newline after its info string; the
+    block ends at the next ``` or, cut off, at the end of the text."""
+    out: list[_Fence] = []
+    pos = 0
+    while True:
+        start = text.find("```", pos)
+        if start < 0:
+            return out
+        newline = text.find("\n", start + 3)
+        if newline < 0:  # no line can follow this opening, nor any later one
+            return out
+        m = _LANG.match(text, start + 3, newline)
+        lang = m.group(1).lower() if m else ""
+        close = text.find("```", newline + 1)
+        end = len(text) if close < 0 else close + 3
+        out.append(_Fence(start, end, lang, text[newline + 1 : close if close >= 0 else end]))
+        pos = end
+
+
 def _fences(text: str) -> list[tuple[str, str]]:
-    return [(m.group(1).lower(), m.group(2)) for m in _FENCE.finditer(text)]
+    return [(f.lang, f.body) for f in _fence_spans(text)]
+
+
+def _outside_fences(text: str) -> str:
+    """The text with each fenced block replaced by a newline."""
+    spans = _fence_spans(text)
+    if not spans:
+        return text
+    parts: list[str] = []
+    pos = 0
+    for f in spans:
+        parts.append(text[pos : f.start])
+        pos = f.end
+    parts.append(text[pos:])
+    return "\n".join(parts)
 
 
 def _json_span(text: str) -> tuple[int, int] | None:
@@ -76,7 +130,7 @@ def _json_span(text: str) -> tuple[int, int] | None:
         return None
     try:
         value, end = json.JSONDecoder().raw_decode(text, pos)
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, RecursionError):  # nested too deeply to be a spec
         return None
     return (pos, end) if isinstance(value, dict) else None
 
@@ -92,7 +146,7 @@ def extract_spec_json(text: str) -> str:
     for lang, body in fences:
         if lang not in _PY_LANGS and body.lstrip().startswith("{"):
             return body.strip()
-    outside = _FENCE.sub("\n", text) if fences else text
+    outside = _outside_fences(text) if fences else text
     span = _json_span(outside)
     if span is not None:
         return outside[span[0] : span[1]]
@@ -116,7 +170,7 @@ def extract_code(text: str) -> str:
     other = [b for lang, b in fences if lang not in _JSON_LANGS and b.strip() and not _is_json(b)]
     if other:
         return _tidy(other[-1])
-    plain = _FENCE.sub("\n", text) if fences else text
+    plain = _outside_fences(text) if fences else text
     span = _json_span(plain)
     if span is not None:
         plain = plain[: span[0]] + "\n" + plain[span[1] :]
@@ -150,10 +204,19 @@ def parse_answer(text: str, *, need_code: bool = True) -> ParsedAnswer:
     code = extract_code(text) if need_code else ""
     spec: TaskSpec | None = None
     problem: str | None = None
-    try:
-        spec = TaskSpec.parse_json(spec_json or text)
-    except SpecError as e:
-        problem = f"the task specification could not be used: {e}"
+    too_deep = (
+        f"the task specification could not be used: its JSON nests deeper than "
+        f"{MAX_SPEC_DEPTH} levels; reply with one flat JSON object"
+    )
+    if json_nesting_depth(spec_json, MAX_SPEC_DEPTH) > MAX_SPEC_DEPTH:
+        problem = too_deep
+    else:
+        try:
+            spec = TaskSpec.parse_json(spec_json or text)
+        except SpecError as e:
+            problem = f"the task specification could not be used: {e}"
+        except RecursionError:  # JSON elsewhere in the text nested too deeply to decode
+            problem = too_deep
     if problem is None and need_code and not code.strip():
         problem = (
             "no policy code was found: after the JSON specification, write the skill calls, "
