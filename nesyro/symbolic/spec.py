@@ -19,7 +19,14 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Annotated, Any
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    StringConstraints,
+    ValidationError,
+)
 
 from nesyro.symbolic.atoms import GLit, Obj, lit
 from nesyro.symbolic.calls import SkillCall
@@ -44,6 +51,17 @@ _PATTERN_ARG = re.compile(rf"^(\?|\?{_WORD}|{_WORD})$")
 _FENCE = re.compile(r"```[A-Za-z0-9_-]*[ \t]*\n(.*?)```", re.DOTALL)
 _MAX_ERRORS = 3
 _INSTANCE_OF = re.compile(r"valid dictionary or instance of \w+")
+
+#: Bounds on a spec (issue 19): a spec arrives in LLM text, so its size is the LLM's to pick.
+#: Real specs are well under 2,000 characters with a handful of entries per field; these let
+#: every honest spec through and keep parsing and verification linear and fast. Over a bound
+#: is a one-line :class:`SpecError` like any other fault.
+MAX_SPEC_CHARS = 100_000  # characters of the text parse_json reads
+MAX_ENTRIES = 200  # entries in each list field (goal, bindings, arg_constraints, ...)
+MAX_NAME = 200  # characters in a name, goal literal or call pattern
+MAX_ROLE = 2_000  # characters in a binding's free-text role
+MAX_DEPTH = 8  # JSON nesting (a spec needs 3: object, list, object)
+MAX_CALLS = 100_000  # the largest max_calls (an integer SQLite and every reader can hold)
 
 
 class SpecError(ValueError):
@@ -131,8 +149,9 @@ def _check_pattern(v: str) -> str:
     return v
 
 
-GoalText = Annotated[str, AfterValidator(_check_goal)]
-PatternText = Annotated[str, AfterValidator(_check_pattern)]
+Name = Annotated[str, StringConstraints(max_length=MAX_NAME)]
+GoalText = Annotated[str, StringConstraints(max_length=MAX_NAME), AfterValidator(_check_goal)]
+PatternText = Annotated[str, StringConstraints(max_length=MAX_NAME), AfterValidator(_check_pattern)]
 
 
 class _Frozen(BaseModel):
@@ -143,22 +162,22 @@ class Binding(_Frozen):
     """An object the task is about and what it must really be (``trash_2`` is a ``trash``);
     a ``category`` is the domain's identity atom, e.g. ``is_a(object, category)``."""
 
-    object: str = Field(description="an object name of the scene")
-    type: str | None = Field(None, description="a domain type the object must have")
-    category: str | None = Field(
+    object: Name = Field(description="an object name of the scene")
+    type: Name | None = Field(None, description="a domain type the object must have")
+    category: Name | None = Field(
         None, description="what the object must really be: one of the domain's categories"
     )
-    role: str = Field("", description="free text: the object's part in the task")
+    role: str = Field("", max_length=MAX_ROLE, description="free text: the object's part")
 
 
 class ArgConstraint(_Frozen):
     """Every call of ``skill`` must pass, as argument ``arg`` (0-based), an object of that
     category and/or type: e.g. whatever ``throw_away`` drops must be trash."""
 
-    skill: str = Field(description="a skill name")
-    arg: int = Field(ge=0, description="0-based argument position")
-    category: str | None = Field(None, description="required category of the argument")
-    type: str | None = Field(None, description="required domain type of the argument")
+    skill: Name = Field(description="a skill name")
+    arg: int = Field(ge=0, le=MAX_ENTRIES, description="0-based argument position")
+    category: Name | None = Field(None, description="required category of the argument")
+    type: Name | None = Field(None, description="required domain type of the argument")
 
 
 class Order(_Frozen):
@@ -175,15 +194,21 @@ class TaskSpec(_Frozen):
     """T_spec: what the policy code must achieve and respect (see ``docs/spec.md``)."""
 
     goal: tuple[GoalText, ...] = Field(
-        (), description="ground literals that must hold after the last call"
+        (), max_length=MAX_ENTRIES, description="ground literals that must hold after the last call"
     )
-    bindings: tuple[Binding, ...] = Field((), description="objects the task is about")
+    bindings: tuple[Binding, ...] = Field(
+        (), max_length=MAX_ENTRIES, description="objects the task is about"
+    )
     arg_constraints: tuple[ArgConstraint, ...] = Field(
-        (), description="what kind of object each skill argument must be"
+        (), max_length=MAX_ENTRIES, description="what kind of object each skill argument must be"
     )
-    order: tuple[Order, ...] = Field((), description="calls that must come before others")
-    forbidden: tuple[PatternText, ...] = Field((), description="call patterns that must not occur")
-    max_calls: int | None = Field(None, ge=0, description="most skill calls allowed")
+    order: tuple[Order, ...] = Field(
+        (), max_length=MAX_ENTRIES, description="calls that must come before others"
+    )
+    forbidden: tuple[PatternText, ...] = Field(
+        (), max_length=MAX_ENTRIES, description="call patterns that must not occur"
+    )
+    max_calls: int | None = Field(None, ge=0, le=MAX_CALLS, description="most skill calls allowed")
 
     # -- parsed views ----------------------------------------------------------------------
     def goal_literals(self) -> tuple[GLit, ...]:
@@ -195,16 +220,21 @@ class TaskSpec(_Frozen):
     # -- I/O -------------------------------------------------------------------------------
     @classmethod
     def parse_json(cls, text: str) -> TaskSpec:
-        """Read the spec from LLM output: bare JSON, JSON in a markdown fence, or JSON in prose."""
-        data = _extract_object(text)
-        try:
-            return cls.model_validate(data)
-        except ValidationError as e:
-            raise SpecError(_describe(e)) from None
+        """Read the spec from LLM output: bare JSON, JSON in a markdown fence, or JSON in prose.
+
+        Over :data:`MAX_SPEC_CHARS` characters, or nested deeper than :data:`MAX_DEPTH`, is a
+        SpecError before anything else is read."""
+        if len(text) > MAX_SPEC_CHARS:
+            raise SpecError(
+                f"spec is too long: {len(text)} characters, at most {MAX_SPEC_CHARS}; reply "
+                "with one compact JSON object"
+            )
+        return cls.from_dict(_extract_object(text))
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> TaskSpec:
         """Validate an already-decoded mapping, with the same one-line errors as parse_json."""
+        _check_depth(data)
         try:
             return cls.model_validate(dict(data))
         except ValidationError as e:
@@ -343,6 +373,10 @@ def _extract_object(text: str) -> dict[str, Any]:
         except json.JSONDecodeError as e:
             first_error = first_error or e
             continue
+        except RecursionError:  # json's C scanner recurses per nesting level
+            raise SpecError(_TOO_DEEP) from None
+        except ValueError as e:  # an integer of more than 4,300 digits, say
+            raise SpecError(f"spec JSON cannot be read: {str(e)[:120]}") from None
         if isinstance(value, dict):
             return value
     if first_error is not None:
@@ -355,6 +389,28 @@ def _extract_object(text: str) -> dict[str, Any]:
         "no JSON object found: reply with one JSON object with the fields "
         + ", ".join(TaskSpec.model_fields)
     )
+
+
+_TOO_DEEP = (
+    f"spec JSON is nested too deeply (at most {MAX_DEPTH} levels): reply with one flat JSON "
+    "object whose lists hold strings or objects of strings"
+)
+
+
+def _check_depth(value: object) -> None:
+    """SpecError if the decoded value nests deeper than MAX_DEPTH (iterative: no recursion)."""
+    stack: list[tuple[object, int]] = [(value, 1)]
+    while stack:
+        v, depth = stack.pop()
+        if isinstance(v, Mapping):
+            children: Iterable[object] = v.values()
+        elif isinstance(v, list | tuple):
+            children = v
+        else:
+            continue
+        if depth > MAX_DEPTH:
+            raise SpecError(_TOO_DEEP)
+        stack.extend((c, depth + 1) for c in children)
 
 
 def _loc(loc: tuple[int | str, ...]) -> str:
@@ -374,6 +430,7 @@ def _describe(error: ValidationError) -> str:
     for err in errors[:_MAX_ERRORS]:
         where = _loc(tuple(err["loc"]))
         msg = str(err["msg"]).removeprefix("Value error, ").replace("valid tuple", "list")
+        msg = msg.replace("Tuple should", "List should").replace(" after validation", "")
         msg = _INSTANCE_OF.sub("JSON object", msg)
         if err["type"] == "extra_forbidden":
             parent = err["loc"][:-1]

@@ -47,6 +47,16 @@ with everything before it. That constraint is blamed (its message cites the rest
 when the conflict runs through unknown facts), dropped, and the search resumes after it. The
 result is every violation, each judged with the earlier calls as written, the first of them
 naming the earliest faulty call. Every ``check()`` is counted in ``z3_checks``.
+
+*Bounds* (:class:`VerifyLimits`, issue 19). The spec and the calls come from an LLM, so
+nothing about their size can be assumed. Repeated spec entries (one goal atom ten thousand
+times) are judged once, under the index of their first occurrence; the calls, the tracked
+constraints and the encoding are bounded before Z3 sees them; every ``check()`` runs under a
+Z3 time and resource (``rlimit``) limit and the whole diagnosis under a deadline; at most
+``max_blamed`` violations are diagnosed. A limit hit, or Z3 answering ``unknown``, is a failed
+:class:`Verification` with ``outcome`` ``"timeout"`` (``"too_large"`` where the input is over a
+bound before any check) and one line of feedback the repair loop can send back — never an
+exception. What was diagnosed before the limit is kept.
 """
 
 from __future__ import annotations
@@ -55,6 +65,7 @@ import threading
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import z3
 
@@ -64,7 +75,34 @@ from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill
 from nesyro.symbolic.spec import TaskSpec, atom_problem
 
-__all__ = ["Verification", "Violation", "first_fault", "verify"]
+__all__ = ["OUTCOMES", "Verification", "VerifyLimits", "Violation", "first_fault", "verify"]
+
+#: What a verification can end in: the code satisfies the spec; it violates it; Z3 gave no
+#: answer within its limits (``unknown``, a time or resource limit, the deadline); the input
+#: is over a size bound; Z3 itself failed.
+OUTCOMES = ("verified", "violated", "timeout", "too_large", "error")
+
+
+@dataclass(frozen=True)
+class VerifyLimits:
+    """Bounds on one :func:`verify` call. A typical check takes ~2 ms and ~300 Z3 resource
+    units over a few hundred constraints; every bound is orders of magnitude above that, and
+    each keeps a hostile spec or program from hanging the episode."""
+
+    check_ms: int = 2_000  # Z3 "timeout" per check(), wall clock
+    check_rlimit: int = 2_000_000  # Z3 "rlimit" per check(): deterministic steps
+    deadline_s: float = 10.0  # all of one verify()'s checks together
+    max_calls: int = 1_000  # skill calls verified
+    max_items: int = 5_000  # tracked constraints, after repeats are merged
+    max_encoding: int = 100_000  # Bool variables (changed atoms × steps)
+    max_blamed: int = 25  # violations the diagnosis names before it stops
+    max_violations: int = 100  # violations kept in the result (first faults first)
+    max_feedback: int = 12  # violations written into feedback()
+
+
+DEFAULT_LIMITS = VerifyLimits()
+#: Violation constraints that say why checking stopped rather than name a fault.
+_NOTES = frozenset({"diagnosis", "timeout", "too_large", "error"})
 
 
 @dataclass(frozen=True)
@@ -82,18 +120,43 @@ class Violation:
 
 @dataclass(frozen=True)
 class Verification:
-    """The outcome of :func:`verify`; ``feedback()`` is F_veri for the code writer."""
+    """The outcome of :func:`verify`; ``feedback()`` is F_veri for the code writer.
+
+    ``outcome`` is one of :data:`OUTCOMES` (derived from ``ok`` when not given); ``more``
+    counts violations found but left out of ``violations`` by ``max_violations``."""
 
     ok: bool
     violations: tuple[Violation, ...]
     seconds: float
     z3_checks: int
     n_calls: int = 0
+    outcome: str = ""
+    more: int = 0
+    max_feedback: int = DEFAULT_LIMITS.max_feedback
+
+    def __post_init__(self) -> None:
+        if not self.outcome:
+            object.__setattr__(self, "outcome", "verified" if self.ok else "violated")
+        if self.outcome not in OUTCOMES:
+            raise ValueError(f"unknown outcome {self.outcome!r}; outcomes are {OUTCOMES}")
+
+    @property
+    def timed_out(self) -> bool:
+        """Z3 gave no answer within its limits: the code is neither verified nor refuted."""
+        return self.outcome == "timeout"
 
     def feedback(self) -> str:
         if self.ok:
             return "verified: the code satisfies the specification"
-        return "\n".join(f"- {v.message}" for v in self.violations)
+        faults = [v for v in self.violations if v.constraint not in _NOTES]
+        notes = [v for v in self.violations if v.constraint in _NOTES]
+        shown = faults[: self.max_feedback]
+        lines = [f"- {v.message}" for v in shown]
+        hidden = len(faults) - len(shown) + self.more
+        if hidden > 0:
+            lines.append(f"- ... and {hidden} more violations: fix the first ones first")
+        lines += [f"- {v.message}" for v in notes]
+        return "\n".join(lines)
 
 
 def first_fault(verification: Verification) -> int | None:
@@ -101,10 +164,14 @@ def first_fault(verification: Verification) -> int | None:
 
     None when the code verified; the smallest call index among the violations otherwise; and
     ``n_calls`` when no violation names a call (e.g. the goal is not reached: keep every call
-    and extend the code).
+    and extend the code). A verification a bound stopped before it found anything vouches for
+    no call: 0. (One stopped midway found faults in program order, so what it did not reach
+    lies after them.)
     """
     if verification.ok:
         return None
+    if all(v.constraint in _NOTES for v in verification.violations):
+        return 0
     indices = [v.call_index for v in verification.violations if v.call_index is not None]
     return min(indices) if indices else verification.n_calls
 
@@ -122,6 +189,14 @@ class _Item:
     constraint: str
     detail: str = ""  # the hazard message, for safety items
     spec_index: int = -1
+
+
+class _Stopped(Exception):
+    """A bound stopped the checking: ``outcome`` (timeout | too_large | error), ``reason``."""
+
+    def __init__(self, outcome: str, reason: str) -> None:
+        super().__init__(reason)
+        self.outcome, self.reason = outcome, reason
 
 
 _LOCAL = threading.local()
@@ -150,10 +225,16 @@ class _Checker:
         calls: Sequence[SkillCall],
         grounds: Sequence[GroundSkill | None],
         extra_atoms: Iterable[Atom],
+        limits: VerifyLimits = DEFAULT_LIMITS,
+        deadline: float | None = None,
     ) -> None:
         self.domain, self.objects, self.belief, self.calls = domain, objects, belief, calls
         self.n = len(calls)
         self.checks = 0
+        self.limits = limits
+        self.deadline = time.perf_counter() + limits.deadline_s if deadline is None else deadline
+        #: what diagnose() has blamed so far: kept when a bound stops it midway
+        self.blamed: list[tuple[_Item, tuple[_Item, ...]]] = []
         self.writes: list[dict[Atom, bool]] = []
         atoms: set[Atom] = set(extra_atoms)
         for g in grounds:
@@ -175,6 +256,14 @@ class _Checker:
                 self.links[a] = Atom(assume, a.args)
         atoms.update(self.links.values())
         touched = set().union(*self.writes) if self.writes else set()
+        size = len(touched) * (self.n + 1) + len(atoms)
+        if size > limits.max_encoding:
+            raise _Stopped(
+                "too_large",
+                f"the encoding needs {size} Z3 variables ({len(touched)} changed atoms over "
+                f"{self.n + 1} steps), more than the {limits.max_encoding} allowed",
+            )
+        changed = sorted(touched)
 
         self.ctx = _context()
         boolean = z3.BoolSort(self.ctx)
@@ -198,7 +287,7 @@ class _Checker:
             elif a in self.links:
                 structure.append(v0 == self.vars[self.links[a], 0])
         for i, w in enumerate(self.writes):
-            for a in sorted(touched):
+            for a in changed:
                 nxt = self.vars[a, i + 1]
                 if a in w:
                     structure.append(nxt if w[a] else z3.Not(nxt))
@@ -220,15 +309,30 @@ class _Checker:
         return pair
 
     def check(self, items: Sequence[_Item]) -> tuple[bool, frozenset[str]]:
-        """Satisfiable with these items tracked? Returns the unsat core's item names if not."""
+        """Satisfiable with these items tracked? Returns the unsat core's item names if not.
+
+        Runs under the per-check time and resource limits, cut to what is left of the
+        deadline; ``unknown`` (or no time left) raises :class:`_Stopped`."""
+        left_ms = int((self.deadline - time.perf_counter()) * 1000)
+        if left_ms <= 0:
+            raise _Stopped("timeout", f"the {self.limits.deadline_s:g} s deadline passed")
+        self.solver.set("timeout", max(1, min(self.limits.check_ms, left_ms)))
+        self.solver.set("rlimit", self.limits.check_rlimit)
         self.solver.push()
         try:
             for it in items:
                 self.solver.assert_and_track(*self.tracked(it))
             self.checks += 1
-            result = self.solver.check()
+            try:
+                result = self.solver.check()
+            except z3.Z3Exception as e:
+                raise _Stopped("error", f"Z3 failed: {e}") from None
             if result == z3.unknown:
-                raise RuntimeError(f"z3 returned unknown: {self.solver.reason_unknown()}")
+                raise _Stopped(
+                    "timeout",
+                    f"Z3 answered unknown ({self.solver.reason_unknown()}) within its limits "
+                    f"of {self.limits.check_ms} ms and {self.limits.check_rlimit} steps a check",
+                )
             if result == z3.sat:
                 return True, frozenset()
             return False, frozenset(str(c) for c in self.solver.unsat_core())
@@ -236,11 +340,12 @@ class _Checker:
             self.solver.pop()
 
     def diagnose(self, items: Sequence[_Item]) -> list[tuple[_Item, tuple[_Item, ...]]]:
-        """Every item that cannot hold given the (kept) items before it, with its core partners."""
+        """Every item that cannot hold given the (kept) items before it, with its core partners
+        — at most ``max_blamed`` of them (``self.blamed`` holds them as they are found)."""
         ok, core = self.check(items)
         if ok:
             return []
-        blamed: list[tuple[_Item, tuple[_Item, ...]]] = []
+        blamed = self.blamed
         kept: list[_Item] = []
         rest = list(items)
         while True:
@@ -261,6 +366,12 @@ class _Checker:
             rest = rest[hi + 1 :]
             if not rest:
                 return blamed
+            if len(blamed) >= self.limits.max_blamed:
+                raise _Stopped(
+                    "violated",
+                    f"the diagnosis stopped after {len(blamed)} violations; "
+                    f"{len(rest)} constraints after them were not judged",
+                )
             ok, core = self.check([*kept, *rest])
             if ok:
                 return blamed
@@ -403,18 +514,68 @@ class _Checker:
 
 
 # -- verification ----------------------------------------------------------------------------
+_T = TypeVar("_T")
+
+
+def _first_occurrences(values: Iterable[_T]) -> list[tuple[int, _T]]:
+    """``(index, value)`` for the first occurrence of each distinct value: a repeated spec
+    entry says nothing new, so it is judged once, under the index the writer first gave it."""
+    seen: set[_T] = set()
+    out: list[tuple[int, _T]] = []
+    for j, v in enumerate(values):
+        if v not in seen:
+            seen.add(v)
+            out.append((j, v))
+    return out
+
+
+def _stopped(
+    outcome: str, reason: str, start: float, checks: int, n: int, limits: VerifyLimits
+) -> Verification:
+    """A verification a bound stopped before any violation was found: one line of feedback."""
+    what = "timed out" if outcome == "timeout" else "failed" if outcome == "error" else "refused"
+    message = (
+        f"verification {what}: {reason}; nothing was verified — write fewer, plainer calls "
+        "and a shorter spec"
+    )
+    return Verification(
+        ok=False,
+        violations=(Violation(None, None, outcome, message),),
+        seconds=time.perf_counter() - start,
+        z3_checks=checks,
+        n_calls=n,
+        outcome=outcome,
+        max_feedback=limits.max_feedback,
+    )
+
+
 def verify(
     domain: Domain,
     objects: Iterable[Obj],
     belief: Belief,
     spec: TaskSpec,
     calls: Sequence[SkillCall],
+    *,
+    limits: VerifyLimits = DEFAULT_LIMITS,
 ) -> Verification:
-    """Ψ_veri: every violation of ``spec`` by ``calls`` from ``belief``, first fault first."""
+    """Ψ_veri: every violation of ``spec`` by ``calls`` from ``belief``, first fault first.
+
+    Never raises on what an LLM wrote: a bound hit (see :class:`VerifyLimits`) or a Z3
+    ``unknown`` is a failed Verification with ``outcome`` ``timeout``/``too_large``/``error``."""
     start = time.perf_counter()
     objects = tuple(objects)
     calls = tuple(calls)
     n = len(calls)
+    if n > limits.max_calls:
+        return _stopped(
+            "too_large",
+            f"the code makes {n} skill calls, more than the {limits.max_calls} verification "
+            "accepts",
+            start,
+            0,
+            n,
+            limits,
+        )
     objs = {o.name: o for o in (*domain.constants, *objects)}
     found: list[tuple[float, int, Violation]] = []  # (sort key, sequence, violation)
 
@@ -445,22 +606,30 @@ def verify(
             add(i, "domain", f"{ref(i)} is invalid: {e}")
 
     # static constraints on the call sequence
-    for j, o in enumerate(spec.order):
+    for j, o in _first_occurrences(spec.order):
         if f"order[{j}]" in bad:
             continue
         before, after = o.patterns()
+        shared = tuple(
+            sorted(
+                {a for a in after.args or () if a.startswith("?") and len(a) > 1}
+                & set(before.args or ())
+            )
+        )
+        seen: set[tuple[str, ...]] = set()  # shared-variable values of earlier `before` calls
         for i, c in enumerate(calls):
             env = after.match(c)
-            if env is None:
-                continue
-            if not any(before.match(p, env) is not None for p in calls[:i]):
+            if env is not None and tuple(env[v] for v in shared) not in seen:
                 add(
                     i,
                     f"order[{j}]: {o.before} before {o.after}",
                     f"{ref(i)} matches `{o.after}` but no earlier call matches `{o.before}`; "
                     f"order[{j}] requires `{o.before}` first",
                 )
-    for j, pat in enumerate(spec.forbidden_patterns()):
+            got = before.match(c)
+            if got is not None:
+                seen.add(tuple(got[v] for v in shared))
+    for j, pat in _first_occurrences(spec.forbidden_patterns()):
         if f"forbidden[{j}]" in bad:
             continue
         for i, c in enumerate(calls):
@@ -481,7 +650,7 @@ def verify(
 
     # tracked constraints
     items: list[_Item] = []
-    for j, b in enumerate(spec.bindings):
+    for j, b in _first_occurrences(spec.bindings):
         if f"bindings[{j}]" in bad:
             continue
         users = [i for i, c in enumerate(calls) if b.object in c.args]
@@ -508,9 +677,10 @@ def verify(
                 )
             )
     goal_items: list[_Item] = []
-    for j, g in enumerate(spec.goal_literals()):
+    for j, g in _first_occurrences(spec.goal_literals()):
         if f"goal[{j}]" not in bad:
             goal_items.append(_Item(f"goal[{j}]", "goal", g, n, None, f"goal[{j}]: {g}"))
+    arg_constraints = _first_occurrences(spec.arg_constraints)
     for i, g in enumerate(grounds):
         if g is None:
             continue
@@ -519,7 +689,7 @@ def verify(
         for k, (cond, _, msg) in enumerate(g.hazards):
             safe = cond.negate()
             items.append(_Item(f"safe[{i}].{k}", "safe", safe, i, i, f"safe[{i}]: {safe}", msg))
-        for j, ac in enumerate(spec.arg_constraints):
+        for j, ac in arg_constraints:
             if f"arg_constraints[{j}]" in bad or ac.skill != calls[i].skill:
                 continue
             x = calls[i].args[ac.arg]
@@ -554,16 +724,63 @@ def verify(
                     )
                 )
     items.extend(goal_items)
+    # the same literal required of the same call twice (a skill's own repeated precondition,
+    # two bindings of one identity) is one constraint: the first in program order stays
+    unique: dict[tuple[str, GLit, int, int | None], _Item] = {}
+    for it in items:
+        unique.setdefault((it.kind, it.literal, it.time, it.call_index), it)
+    items = list(unique.values())
 
-    checker = _Checker(domain, objects, belief, calls, grounds, (it.literal.atom for it in items))
-    for it, partners in checker.diagnose(items):
-        add(it.call_index, it.constraint, checker.message(it, partners))
+    checks = 0
+    stop: _Stopped | None = None
+    if len(items) > limits.max_items:
+        stop = _Stopped(
+            "too_large",
+            f"the spec and the code make {len(items)} constraints, more than the "
+            f"{limits.max_items} verification accepts",
+        )
+    else:
+        checker: _Checker | None = None
+        try:
+            checker = _Checker(
+                domain,
+                objects,
+                belief,
+                calls,
+                grounds,
+                (it.literal.atom for it in items),
+                limits,
+                start + limits.deadline_s,
+            )
+            checker.diagnose(items)
+        except _Stopped as e:
+            stop = e
+        if checker is not None:
+            checks = checker.checks
+            for it, partners in checker.blamed:
+                add(it.call_index, it.constraint, checker.message(it, partners))
 
-    violations = tuple(v for _, _, v in sorted(found, key=lambda x: (x[0], x[1])))
+    outcome = ""
+    note: Violation | None = None  # why checking stopped early: always the last line
+    if stop is not None and stop.outcome == "violated":  # max_blamed
+        note = Violation(None, None, "diagnosis", f"{stop.reason}: fix these first")
+    elif stop is not None:
+        if not found:
+            return _stopped(stop.outcome, stop.reason, start, checks, n, limits)
+        what = "timed out" if stop.outcome == "timeout" else "stopped"
+        note = Violation(None, None, stop.outcome, f"verification {what} here: {stop.reason}")
+        outcome = stop.outcome
+
+    ordered = [v for _, _, v in sorted(found, key=lambda x: (x[0], x[1]))]
+    kept = ordered[: limits.max_violations]
+    violations = (*kept, note) if note is not None else tuple(kept)
     return Verification(
         ok=not violations,
         violations=violations,
         seconds=time.perf_counter() - start,
-        z3_checks=checker.checks,
+        z3_checks=checks,
         n_calls=n,
+        outcome=outcome,
+        more=len(ordered) - len(kept),
+        max_feedback=limits.max_feedback,
     )
