@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import difflib
+import sys
 from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -333,7 +334,7 @@ class _Parser:
                 r = range(*(b for b in bounds if b is not None))
             except ValueError as e:
                 raise _err(it, f"invalid range(): {e}") from None
-            if len(r) > MAX_RANGE:
+            if range_size(r) > MAX_RANGE:
                 raise _err(it, f"range() may have at most {MAX_RANGE} elements")
             return list(r)
         raise _err(
@@ -459,6 +460,14 @@ class _Parser:
             skill = min(self.skills) if self.skills else "skill"
         n = self.skills.get(skill, 1)
         return f"{skill}({', '.join([self.example_object()] * n)})"
+
+
+def range_size(r: range) -> int:
+    """``len(r)``, also for ranges too long for ``len`` (which raises OverflowError)."""
+    try:
+        return len(r)
+    except OverflowError:
+        return sys.maxsize
 
 
 def _target_names(target: ast.expr) -> list[str]:

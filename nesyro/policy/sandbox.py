@@ -28,6 +28,7 @@ from nesyro.policy.parse import (
     _is_main_guard,
     _parse_source,
     extract_code,
+    range_size,
 )
 
 __all__ = [
@@ -235,7 +236,7 @@ class _Checker:
             if it.keywords or not 1 <= len(bounds) <= 3 or None in bounds:
                 raise _violation(it, "this range()", "use 1-3 integer literals, e.g. `range(3)`")
             try:
-                size = len(range(*(b for b in bounds if b is not None)))
+                size = range_size(range(*(b for b in bounds if b is not None)))
             except ValueError:
                 raise _violation(it, "a zero range() step", "use e.g. `range(3)`") from None
             if size > MAX_RANGE:
