@@ -42,6 +42,7 @@ from nesyro.llm.cassette import Cassette
 from nesyro.llm.chat import Completion, Kind, LLMError, Message, UsageLog, check_max_tokens
 from nesyro.llm.sanitize import (
     DEFAULT_MAX_CHARS,
+    MAX_SAFE_INT,
     json_nesting_depth,
     repair_surrogates,
     safe_tree,
@@ -223,6 +224,14 @@ class EndpointResponse:
     retries: int
     replayed: bool
     body: ChatBody | CompletionsBody | None = None
+
+
+def _parse_int(digits: str) -> int:
+    """A JSON integer; one too long to be a real count is clamped, not converted (Python
+    refuses to convert more than 4300 digits, and slowly converts fewer)."""
+    if len(digits) <= 18:
+        return int(digits)
+    return -MAX_SAFE_INT if digits.startswith("-") else MAX_SAFE_INT
 
 
 class _BodyBroken(Exception):
@@ -540,8 +549,8 @@ class OpenAIEndpoint:
                 "response",
             )
         try:
-            data = json.loads(text)
-        except (ValueError, RecursionError):  # JSONDecodeError, an over-long integer literal
+            data = json.loads(text, parse_int=_parse_int)
+        except (ValueError, RecursionError):  # JSONDecodeError
             snippet = sanitize_text(_one_line(text, 60), max_chars=60)
             raise LLMError(
                 f"malformed response to the {what}: not JSON ({snippet!r})", "response"
