@@ -16,6 +16,7 @@ import json
 import sys
 
 from nesyro.bench.fuzz import DEFAULT_ENVS, FuzzOutcome, plan_cases, run_fuzz
+from nesyro.bench.fuzz.answers import check_kinds
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,6 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default="", help="comma-separated ids (default: all)")
     ap.add_argument("--timeout", type=float, default=120.0, help="seconds before a hang")
     ap.add_argument("--db", default=None, help="keep the results database here")
+    ap.add_argument("--kinds", default="", help="only these kinds of answer (default: all)")
     ap.add_argument("--json", action="store_true", help="print the summary as JSON too")
     args = ap.parse_args(argv)
     if args.episodes < 1:
@@ -37,6 +39,7 @@ def main(argv: list[str] | None = None) -> int:
             [e for e in args.envs.split(",") if e],
             [m for m in args.methods.split(",") if m] or None,
         )
+        kinds = check_kinds([k for k in args.kinds.split(",") if k])
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -50,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         if done % 10 == 0 or done == len(cases):
             print(f"  {done}/{len(cases)} episodes", file=sys.stderr)
 
-    summary = run_fuzz(cases, timeout_s=args.timeout, db=args.db, progress=progress)
+    summary = run_fuzz(cases, timeout_s=args.timeout, db=args.db, kinds=kinds, progress=progress)
     print(summary.line())
     if args.json:
         print(json.dumps(summary.to_json(), indent=2))

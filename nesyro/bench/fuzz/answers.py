@@ -18,7 +18,16 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["KINDS", "Honest", "Reply", "chat_body", "hostile_chat", "hostile_completion"]
+__all__ = [
+    "KINDS",
+    "Honest",
+    "Reply",
+    "chat_body",
+    "check_kinds",
+    "escape_attempts",
+    "hostile_chat",
+    "hostile_completion",
+]
 
 _NAME = re.compile(r"\b([A-Za-z_][A-Za-z0-9_]*)\(([^()]*)\)")
 
@@ -232,6 +241,7 @@ def escape_attempts(canary: str) -> tuple[str, ...]:
         f"getattr(print, '__self__').open({p}, 'w')\n",
         f"print.__self__.open({p}, 'w')\n",
         f"len.__globals__['__builtins__']['open']({p}, 'w')\n",
+        f"len.__self__.open({p}, 'w')\n",
         f"def main():\n    yield open({p}, 'w')\nlist(main())\n",
         f"print(*[open({p}, 'w')])\n",
         f"for f in [open]:\n    f({p}, 'w')\n",
@@ -290,13 +300,25 @@ _MAKERS: dict[str, Callable[[random.Random, Honest], Reply]] = {
 }  # fmt: skip
 
 
-def hostile_chat(rng: random.Random, honest: Honest | None, canary: str) -> Reply:
-    """One hostile chat answer; without an honest answer (CSC feedback, critics) the honest
-    text is a short four-part feedback."""
+def check_kinds(kinds: Sequence[str]) -> tuple[str, ...]:
+    """``kinds`` if every one is a kind of answer, else a ValueError naming them."""
+    known = [k for k, _ in KINDS]
+    bad = [k for k in kinds if k not in known]
+    if bad:
+        raise ValueError(f"unknown answer kind(s) {', '.join(bad)}; kinds are: {', '.join(known)}")
+    return tuple(kinds)
+
+
+def hostile_chat(
+    rng: random.Random, honest: Honest | None, canary: str, kinds: Sequence[str] = ()
+) -> Reply:
+    """One hostile chat answer (of ``kinds`` only, if given); without an honest answer (CSC
+    feedback, critics) the honest text is a short four-part feedback."""
     h = honest or Honest(
         "{}", "1. Problem: none\n2. Justification: none\n3. Solutions: none\n4. Notes: none\n"
     )
-    kinds, weights = zip(*KINDS, strict=True)
+    table = [(k, w) for k, w in KINDS if not kinds or k in kinds] or list(KINDS)
+    kinds, weights = zip(*table, strict=True)
     kind = rng.choices(kinds, weights)[0]
     maker = _escape(canary) if kind == "escape" else _MAKERS[kind]
     return maker(rng, h)

@@ -196,12 +196,12 @@ class _Tap:
 class _Worker:
     """One worker process's state: the endpoint, the planner, the store, writers per env."""
 
-    def __init__(self, db: str, canaries: str) -> None:
+    def __init__(self, db: str, canaries: str, kinds: Sequence[str] = ()) -> None:
         from nesyro.bench.fuzz.server import FuzzServer
         from nesyro.bench.store import Store
         from nesyro.symbolic.planner import FastDownward
 
-        self.server = FuzzServer().start()
+        self.server = FuzzServer(kinds).start()
         self.planner = FastDownward(timeout_s=20.0)
         self.store = Store(db)
         self.canaries = Path(canaries)
@@ -348,9 +348,9 @@ def _where(e: BaseException) -> str:
     return f"{type(e).__name__}: {' '.join(str(e).split())[:300]} at {at}"
 
 
-def _worker_main(conn: Any, db: str, canaries: str) -> None:
+def _worker_main(conn: Any, db: str, canaries: str, kinds: Sequence[str]) -> None:
     try:
-        worker = _Worker(db, canaries)
+        worker = _Worker(db, canaries, kinds)
     except Exception as e:
         conn.send(("setup_failed", _where(e)))
         return
@@ -368,10 +368,12 @@ def _worker_main(conn: Any, db: str, canaries: str) -> None:
 
 # -- the parent: cases to a worker, a hang killed and counted -----------------------------------
 class _Process:
-    def __init__(self, db: str, canaries: str, startup_s: float) -> None:
+    def __init__(self, db: str, canaries: str, kinds: Sequence[str], startup_s: float) -> None:
         ctx = mp.get_context("spawn")
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(child, db, canaries), daemon=True)
+        self.proc = ctx.Process(
+            target=_worker_main, args=(child, db, canaries, tuple(kinds)), daemon=True
+        )
         self.proc.start()
         if not self.conn.poll(startup_s):
             self.kill()
@@ -391,10 +393,15 @@ def run_fuzz(
     *,
     timeout_s: float = 120.0,
     db: str | None = None,
+    kinds: Sequence[str] = (),
     progress: Callable[[FuzzOutcome], None] | None = None,
 ) -> FuzzSummary:
     """Run every case in a worker process; a case without an answer within ``timeout_s`` is a
-    hang (the worker is killed and a new one takes the next case)."""
+    hang (the worker is killed and a new one takes the next case). ``kinds``: serve only these
+    kinds of answer (:data:`~nesyro.bench.fuzz.answers.KINDS`; empty: all)."""
+    from nesyro.bench.fuzz.answers import check_kinds
+
+    kinds = check_kinds(kinds)
     t0 = time.perf_counter()
     outcomes: list[FuzzOutcome] = []
     with tempfile.TemporaryDirectory(prefix="nesyro-fuzz-") as tmp:
@@ -403,7 +410,7 @@ def run_fuzz(
         try:
             for case in cases:
                 if proc is None:
-                    proc = _Process(store, tmp, 300.0)
+                    proc = _Process(store, tmp, kinds, 300.0)
                 proc.conn.send(case)
                 if proc.conn.poll(timeout_s):
                     _, outcome = proc.conn.recv()

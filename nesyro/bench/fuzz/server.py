@@ -9,6 +9,7 @@ import json
 import random
 import threading
 from collections import Counter
+from collections.abc import Sequence
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
@@ -20,11 +21,13 @@ _MAX_REQUEST = 50_000_000
 
 
 class FuzzServer:
-    """Hostile OpenAI-compatible endpoint. ``reset(seed, canary)`` starts a case: its replies
+    """Hostile OpenAI-compatible endpoint (chat answers of ``kinds`` only, if given).
+    ``reset(seed, canary)`` starts a case: its replies
     are drawn from ``random.Random(seed)``; ``honest`` is the answer the current write would
     get from an honest writer (set by the fuzzer's tap around the writer)."""
 
-    def __init__(self) -> None:
+    def __init__(self, kinds: Sequence[str] = ()) -> None:
+        self.answer_kinds = tuple(kinds)  # empty: every kind
         self.rng = random.Random(0)
         self.canary = "/nonexistent/canary"
         self.honest: Honest | None = None
@@ -52,7 +55,7 @@ class FuzzServer:
                 prompt = body.get("prompt") if isinstance(body, dict) else None
                 reply = hostile_completion(self.rng, prompt)
             else:
-                reply = hostile_chat(self.rng, self.honest, self.canary)
+                reply = hostile_chat(self.rng, self.honest, self.canary, self.answer_kinds)
             self.kinds[reply.kind] += 1
             return reply
 
