@@ -8,12 +8,27 @@ a newer schema is refused rather than misread.
 ``csc_model`` is stored as ``''`` when no CSC model was used: SQLite treats NULLs as distinct
 in a UNIQUE constraint, which would let the same episode be stored twice. :meth:`Store.rows`
 gives it back as ``None``.
+
+Any trace is stored (issue 19): what an episode records may hold an LLM's text and numbers,
+and a value the database or JSON cannot hold is encoded, never dropped or crashed on.
+
+* The trace blob is strict JSON (no ``NaN`` literals) in ASCII: a lone surrogate travels as its
+  ``\\udXXX`` escape; NaN and ±inf as ``{"$float": "nan"}``; an integer too long for
+  Python's int/str conversion as ``{"$int": "0x…"}``; a dict that itself looks like a tag as
+  ``{"$dict": …}``; a key that is not a string as its ``str``; another type (a set, bytes, an
+  object) as a list or its ``str`` (the one lossy case). :func:`decode_trace` undoes each tag.
+* A column value SQLite cannot hold as its type (an integer beyond 64 bits, a NaN, a string
+  with a lone surrogate, a value of the wrong kind) is stored as a BLOB holding the value in
+  that same JSON; :meth:`Store.rows` and :meth:`Store.done_keys` decode it, so a row reads back
+  as written and a resumed sweep finds it. Every other value is stored as itself.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import sqlite3
+import sys
 import time
 import zlib
 from collections.abc import Collection, Iterable, Iterator, Mapping
@@ -104,39 +119,191 @@ class EpisodeResult:
         return int(bool(self.trace and self.trace.get("success")))
 
 
+# -- values JSON and SQLite cannot hold ----------------------------------------------------
+_TAGS = ("$int", "$float", "$dict")
+_INT64 = (-(2**63), 2**63 - 1)
+_MAX_DEPTH = 200  # deeper than any trace; a deeper subtree is kept as its str
+
+
+def _int_digits_ok(v: int) -> bool:
+    """Whether str(v) works under Python's int/str conversion limit (4,300 digits by default)."""
+    limit = sys.get_int_max_str_digits()
+    return limit == 0 or v.bit_length() * 0.30103 < limit - 2
+
+
+def _str(value: object) -> str:
+    """str() that a hostile __str__ cannot turn into a crash of the store."""
+    try:
+        return str(value)
+    except Exception as e:
+        return f"<unprintable {type(value).__name__}: {type(e).__name__}>"
+
+
+def _jsonable(value: Any, depth: int = 0) -> Any:
+    """``value`` as strict-JSON-safe data, tagged where plain JSON cannot hold it exactly."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int):
+        v = int(value)  # an IntEnum or other int subclass as the int it is
+        return v if _int_digits_ok(v) else {"$int": hex(v)}
+    if isinstance(value, float):
+        return float(value) if math.isfinite(value) else {"$float": repr(float(value))}
+    if depth >= _MAX_DEPTH:
+        return _str(value)
+    if isinstance(value, Mapping):
+        out = {_key(k): _jsonable(v, depth + 1) for k, v in value.items()}
+        return {"$dict": out} if len(out) == 1 and next(iter(out)) in _TAGS else out
+    if isinstance(value, list | tuple | set | frozenset):
+        out_items = [_jsonable(v, depth + 1) for v in value]
+        if isinstance(value, set | frozenset):  # in an order no hash seed changes
+            out_items.sort(key=lambda v: json.dumps(v, sort_keys=True))
+        return out_items
+    return _str(value)
+
+
+def _key(k: object) -> str:
+    if isinstance(k, str):
+        return k
+    if isinstance(k, int) and not isinstance(k, bool) and not _int_digits_ok(k):
+        return hex(k)
+    return json.dumps(k) if isinstance(k, bool) or k is None else _str(k)
+
+
+def _untag(value: Any) -> Any:
+    """Undo :func:`_jsonable`'s tags."""
+    if isinstance(value, list):
+        return [_untag(v) for v in value]
+    if not isinstance(value, dict):
+        return value
+    if len(value) == 1:
+        ((tag, inner),) = value.items()
+        if tag == "$int" and isinstance(inner, str):
+            return int(inner, 16)
+        if tag == "$float" and isinstance(inner, str):
+            return float(inner)
+        if tag == "$dict" and isinstance(inner, dict):
+            return {k: _untag(v) for k, v in inner.items()}
+    return {k: _untag(v) for k, v in value.items()}
+
+
+def _dumps(value: Any) -> str:
+    """Strict, ASCII, key-sorted JSON of any value (see the module docstring)."""
+    return json.dumps(_jsonable(value), sort_keys=True, ensure_ascii=True, allow_nan=False)
+
+
+def _loads(text: str | bytes) -> Any:
+    return _untag(json.loads(text))
+
+
 def encode_trace(trace: Mapping[str, Any]) -> bytes:
-    return zlib.compress(json.dumps(trace, sort_keys=True).encode("utf-8"), 6)
+    return zlib.compress(_dumps(trace).encode("ascii"), 6)
 
 
 def decode_trace(blob: bytes | None) -> dict[str, Any] | None:
-    return None if blob is None else json.loads(zlib.decompress(blob).decode("utf-8"))
+    return None if blob is None else _loads(zlib.decompress(blob).decode("utf-8"))
+
+
+def _cell(column: str, value: Any) -> Any:
+    """A column value as SQLite holds it: itself where it reads back as the same value, else
+    a BLOB of its JSON (a NaN would read back as NULL, an int beyond 64 bits does not bind, a
+    lone surrogate does not encode, a "3" in a numeric column would read back as 3)."""
+    if value is None or (column == "trace" and isinstance(value, bytes)):
+        return value
+    text = COLUMNS[column].startswith("TEXT")
+    if isinstance(value, bool):
+        value = int(value)
+    if isinstance(value, int) and not text:
+        v = int(value)
+        if _INT64[0] <= v <= _INT64[1] and (
+            COLUMNS[column].startswith("INTEGER") or abs(v) <= 2**53
+        ):
+            return float(v) if COLUMNS[column].startswith("REAL") else v
+    elif isinstance(value, float) and not text and not math.isnan(value):
+        return float(value)  # ±inf included: SQLite holds it
+    elif isinstance(value, str) and text:
+        try:
+            value.encode("utf-8")
+            return str(value)
+        except UnicodeEncodeError:
+            pass
+    return _dumps(value).encode("ascii")
+
+
+def _uncell(column: str, value: Any) -> Any:
+    """What :func:`_cell` stored, back as the value it was."""
+    if isinstance(value, bytes) and column != "trace":
+        return _loads(value)
+    return value
+
+
+def _int_of(value: Any, default: int | None = 0) -> Any:
+    """A trace's count as an int where it is one (2.0, "3" as before); else as it is, so that
+    the column keeps what the trace said (stored as JSON when SQLite cannot hold it)."""
+    if value is None:
+        return default
+    if isinstance(value, bool):
+        return int(value)
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return int(value) if math.isfinite(value) else value
+    if isinstance(value, str):
+        try:
+            return int(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _float_of(value: Any, default: float | None = 0.0) -> Any:
+    """A trace's measure as a float where it is one; else as it is (see :func:`_int_of`)."""
+    if value is None:
+        return default
+    if isinstance(value, bool):
+        return float(value)
+    if isinstance(value, int | float):
+        try:
+            return float(value)
+        except OverflowError:
+            return value
+    if isinstance(value, str):
+        try:
+            return float(value)
+        except ValueError:
+            return value
+    return value
+
+
+def _mapping(value: Any) -> Mapping[str, Any]:
+    return value if isinstance(value, Mapping) else {}
 
 
 def result_row(result: EpisodeResult) -> dict[str, Any]:
     """The column values of one result (errors without a trace count as SR 0, GC 0)."""
     k, t = result.key, result.trace
-    costs: Mapping[str, Any] = (t or {}).get("costs", {}) or {}
-    seconds: Mapping[str, float] = costs.get("seconds", {}) or {}
+    trace = _mapping(t)
+    costs = _mapping(trace.get("costs"))
+    seconds = _mapping(costs.get("seconds"))
     row: dict[str, Any] = {
         "method": k.method,
         "env": k.env,
         "task": k.task,
         "task_type": result.task_type,
         "level": k.level,
-        "seed": int(k.seed),
-        "noise": float(k.noise),
+        "seed": _int_of(k.seed),
+        "noise": _float_of(k.noise),
         "writer": result.writer,
         "csc_model": result.csc_model or "",
-        "epsilon": result.epsilon,
-        "lc_mode": (t or {}).get("lc_mode"),
+        "epsilon": _float_of(result.epsilon, None),
+        "lc_mode": trace.get("lc_mode"),
         "sr": result.sr,
-        "gc": float(t.get("gc", 0.0)) if t else 0.0,
-        "ia": int(t["irreversible_actions"]) if t else None,
-        "ia_undoc": int(t.get("irreversible_undocumented", 0)) if t else None,
-        "probes": int(t["probes_executed"]) if t else None,
-        **{c: (int(costs.get(c, 0)) if t else None) for c in COST_COLUMNS},
-        **{f"{p}_s": (float(seconds.get(p, 0.0)) if t else None) for p in PARTS},
-        "wall_seconds": float(t.get("wall_seconds", result.wall_seconds))
+        "gc": _float_of(trace.get("gc"), 0.0) if t else 0.0,
+        "ia": _int_of(trace.get("irreversible_actions")) if t else None,
+        "ia_undoc": _int_of(trace.get("irreversible_undocumented")) if t else None,
+        "probes": _int_of(trace.get("probes_executed")) if t else None,
+        **{c: (_int_of(costs.get(c)) if t else None) for c in COST_COLUMNS},
+        **{f"{p}_s": (_float_of(seconds.get(p)) if t else None) for p in PARTS},
+        "wall_seconds": _float_of(trace.get("wall_seconds", result.wall_seconds))
         if t
         else result.wall_seconds,
         "status": result.status,
@@ -144,7 +311,7 @@ def result_row(result: EpisodeResult) -> dict[str, Any]:
         "trace": encode_trace(t) if t is not None else None,
         "created": time.time(),
     }
-    return row
+    return {c: _cell(c, v) for c, v in row.items()}
 
 
 class Store:
@@ -260,7 +427,7 @@ class Store:
                 n += db.execute(
                     "DELETE FROM episodes WHERE status = 'error' AND method = ? AND env = ? "
                     "AND task = ? AND level = ? AND seed = ? AND noise = ?",
-                    (k.method, k.env, k.task, k.level, k.seed, k.noise),
+                    _key_cells(k),
                 ).rowcount
             return n
 
@@ -276,7 +443,8 @@ class Store:
         """
         sql = "SELECT method, env, task, level, seed, noise, writer, csc_model FROM episodes"
         out: set[EpisodeKey] = set()
-        for r in self._db.execute(sql):
+        for raw in self._db.execute(sql):
+            r = {c: _uncell(c, raw[c]) for c in raw.keys()}  # noqa: SIM118 (a sqlite3.Row)
             if identity is not None:
                 want = identity.get(r["method"])
                 if want is None or (r["writer"], r["csc_model"]) != (want[0], want[1] or ""):
@@ -303,7 +471,7 @@ class Store:
         sql = f"SELECT {', '.join(cols)} FROM episodes{where} ORDER BY id"
         out = []
         for r in self._db.execute(sql, args):
-            d = dict(r)
+            d = {c: _uncell(c, v) for c, v in dict(r).items()}
             d.update({c: None for c in self._missing})  # a read-only version-1 file
             d["csc_model"] = d["csc_model"] or None
             if with_trace:
@@ -334,12 +502,29 @@ def _where(filters: Mapping[str, Any]) -> tuple[str, list[Any]]:
         )
         if col == "csc_model":
             values = [v or "" for v in values]
+        if col != "id":
+            values = [_cell(col, v) for v in values]
         if not values:
             clauses.append("0")
             continue
         clauses.append(f"{col} IN ({', '.join('?' for _ in values)})")
         args.extend(values)
     return (" WHERE " + " AND ".join(clauses) if clauses else ""), args
+
+
+def _key_cells(k: EpisodeKey) -> tuple[Any, ...]:
+    """An episode key's values as the row stores them (for a WHERE on the key)."""
+    return tuple(
+        _cell(c, v)
+        for c, v in (
+            ("method", k.method),
+            ("env", k.env),
+            ("task", k.task),
+            ("level", k.level),
+            ("seed", _int_of(k.seed)),
+            ("noise", _float_of(k.noise)),
+        )
+    )
 
 
 def rows_from(
