@@ -70,7 +70,6 @@ MAX_BODY_BYTES = 4 * 1024 * 1024
 MAX_JSON_DEPTH = 64
 #: the largest token count believed; a larger one is clamped to it
 MAX_TOKEN_COUNT = 2**31 - 1
-_CHUNK = 64 * 1024
 
 
 # -- response bodies -----------------------------------------------------------------------
@@ -156,16 +155,36 @@ def _logprobs_or_none(value: Any) -> Any:
     return value if isinstance(value, dict) else None
 
 
+def _list_or_none(value: Any) -> Any:
+    return value if isinstance(value, list) else None
+
+
+class PromptLogprob(_Body):
+    """One token's entry in vLLM's ``prompt_logprobs`` (what the CSC scorer reads)."""
+
+    logprob: float | None = None
+    decoded_token: str | None = None
+
+
+#: vLLM's ``prompt_logprobs``: per prompt token, None or ``{token id: entry}``
+PromptLogprobs = Annotated[
+    list[dict[str, PromptLogprob] | None] | None, BeforeValidator(_list_or_none)
+]
+
+
 class CompletionChoice(_Body):
     text: str | None = None
     finish_reason: str | None = None
     logprobs: Annotated[EchoLogprobs | None, BeforeValidator(_logprobs_or_none)] = None
+    prompt_logprobs: PromptLogprobs = None
 
 
 class CompletionsBody(_Body):
-    """A ``text_completion`` body: at least one choice; the rest may be missing."""
+    """A ``text_completion`` body: at least one choice; the rest may be missing. What it
+    validates (types of the fields the scorer reads) is what the scorer may rely on."""
 
     choices: list[CompletionChoice] = Field(min_length=1)
+    prompt_logprobs: PromptLogprobs = None
     usage: Annotated[Usage | None, BeforeValidator(_mapping_or_none)] = None
     model: Annotated[str | None, BeforeValidator(_short_str_or_none)] = None
 
@@ -193,7 +212,8 @@ def validate_body(
 ) -> tuple[dict[str, Any], ChatBody | CompletionsBody]:
     """A decoded body checked and made safe: ``(data, model)``, where ``data`` has its lone
     surrogates repaired and integers clamped (so it can be stored and printed) and ``model``
-    is its validated shape; :class:`LLMError` (kind ``response``) if it has the wrong shape."""
+    is its validated shape, its ``usage`` replaced by the validated counts (readers of the
+    dict get ints too); :class:`LLMError` (kind ``response``) if it has the wrong shape."""
     if tree_depth(data, max_depth) > max_depth:
         raise LLMError(
             f"malformed response to the {what}: JSON nested deeper than {max_depth} levels",
@@ -211,6 +231,8 @@ def validate_body(
         raise LLMError(
             f"malformed response to the {what}: {_validation_reason(e)}", "response"
         ) from None
+    if "usage" in safe:
+        safe["usage"] = body.usage.model_dump() if body.usage is not None else None
     return safe, body
 
 
@@ -514,7 +536,7 @@ class OpenAIEndpoint:
         timeouts, broken = _http_errors()
         buf = bytearray()
         try:
-            for chunk in raw.iter_bytes(_CHUNK):
+            for chunk in raw.iter_bytes():  # as they arrive: a chunk size would wait to fill
                 buf += chunk
                 if len(buf) > self.max_body_bytes:
                     raise self._too_big(what)

@@ -454,3 +454,134 @@ def test_feedback_answers_are_sanitised_and_bounded() -> None:
     assert verdict.summary == "summary" and verdict.score == 9.0
     assert len(verdict.raw) <= MAX_ANSWER_CHARS and "\x1b" not in verdict.raw
     verdict.raw.encode("utf-8")
+
+
+# -- the completions API (CSC scoring) -----------------------------------------------------
+def echo_body(prompt: str, usage: Any, logprob: Any = -0.5) -> dict[str, Any]:
+    return {
+        "choices": [
+            {
+                "index": 0,
+                "text": prompt,
+                "logprobs": {
+                    "tokens": [prompt[:-4], prompt[-4:]],
+                    "text_offset": [0, len(prompt) - 4],
+                    "token_logprobs": [None, logprob],
+                },
+            }
+        ],
+        "usage": usage,
+    }
+
+
+def test_scorer_reads_only_validated_completions_bodies() -> None:
+    from nesyro.llm.openai_scorer import OpenAIScorer
+    from nesyro.llm.scoring import ScorerUnavailable
+
+    def reply(usage: Any, logprob: Any = -0.5) -> Callable[[StubRequest], StubReply]:
+        return lambda req: StubReply(echo_body(req.body["prompt"], usage, logprob))
+
+    with StubOpenAIServer(reply("lots")) as stub:  # usage of the wrong shape: no usage
+        scorer = OpenAIScorer("m", base_url=stub.base_url, mode="echo", max_retries=0)
+        assert scorer.score("a robot picks the", " cup").logprobs == (-0.5,)
+        assert scorer.prompt_tokens == 0
+    with StubOpenAIServer(reply({"prompt_tokens": 10**30})) as stub:  # clamped
+        scorer = OpenAIScorer("m", base_url=stub.base_url, mode="echo", max_retries=0)
+        scorer.score("a robot picks the", " cup")
+        assert scorer.prompt_tokens == MAX_TOKEN_COUNT
+    with StubOpenAIServer(reply({}, logprob="very likely")) as stub:  # a typed failure
+        scorer = OpenAIScorer("m", base_url=stub.base_url, mode="echo", max_retries=0)
+        with pytest.raises(ScorerUnavailable, match="token_logprobs"):
+            scorer.score("a robot picks the", " cup")
+    bad_prompt_logprobs = {
+        "choices": [{"text": "x", "prompt_logprobs": [None, {"7": {"logprob": "x"}}]}]
+    }
+    with StubOpenAIServer(lambda req: StubReply(bad_prompt_logprobs)) as stub:
+        scorer = OpenAIScorer("m", base_url=stub.base_url, mode="prompt_logprobs", max_retries=0)
+        with pytest.raises(ScorerUnavailable, match="prompt_logprobs"):
+            scorer.score("a robot picks the", " cup")
+
+
+# -- bodies that break off or drip ---------------------------------------------------------
+@contextlib.contextmanager
+def raw_http(serve: Callable[[Any], None]) -> Iterator[str]:
+    """A bare HTTP server on 127.0.0.1 whose ``serve(conn)`` writes whatever bytes it likes
+    after reading the request (what the stub server cannot: a body that breaks off, or drips)."""
+    import socket
+
+    listener = socket.socket()
+    listener.bind(("127.0.0.1", 0))
+    listener.listen(8)
+    listener.settimeout(0.2)
+    stop = threading.Event()
+
+    def loop() -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = listener.accept()
+            except OSError:
+                continue
+            with conn:
+                conn.settimeout(5)
+                data = b""
+                while b"\r\n\r\n" not in data:
+                    data += conn.recv(65536)
+                head, _, rest = data.partition(b"\r\n\r\n")
+                length = next(
+                    (
+                        int(h.split(b":")[1])
+                        for h in head.split(b"\r\n")
+                        if h.lower().startswith(b"content-length")
+                    ),
+                    0,
+                )
+                while len(rest) < length:
+                    rest += conn.recv(65536)
+                with contextlib.suppress(OSError):
+                    serve(conn)
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{listener.getsockname()[1]}/v1"
+    finally:
+        stop.set()
+        thread.join(timeout=5)
+        listener.close()
+
+
+HEAD = b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: %d\r\n\r\n"
+
+
+def test_a_body_that_breaks_off_is_retried_as_a_connection_failure() -> None:
+    body = json.dumps(chat_body("hello")).encode()
+
+    def serve(conn: Any) -> None:
+        conn.sendall(HEAD % len(body) + body[:20])  # then the connection closes
+
+    with raw_http(serve) as url:
+        chat = OpenAIChat("m", base_url=url, max_retries=1, backoff_s=0.0)
+        with pytest.raises(LLMError) as info:
+            chat.complete([{"role": "user", "content": "go"}], 16)
+    assert info.value.kind == "connection" and "broke off" in str(info.value)
+    assert "2 attempts" in str(info.value)
+
+
+def test_a_dripping_body_cannot_hold_a_call_past_its_timeout() -> None:
+    import time
+
+    body = json.dumps(chat_body("hello")).encode()
+
+    def serve(conn: Any) -> None:
+        conn.sendall(HEAD % len(body))
+        for b in body:  # one byte every 0.2 s: each read is well within the read timeout
+            conn.sendall(bytes([b]))
+            time.sleep(0.2)
+
+    with raw_http(serve) as url:
+        chat = OpenAIChat("m", base_url=url, max_retries=0, timeout_s=1.0)
+        t0 = time.perf_counter()
+        with deadline(30), pytest.raises(LLMError) as info:
+            chat.complete([{"role": "user", "content": "go"}], 16)
+        took = time.perf_counter() - t0
+    assert info.value.kind == "timeout" and "more than 1 s" in str(info.value), took
