@@ -51,6 +51,7 @@ class Reply:
     body: Any = None
     raw: bytes | None = None
     headers: dict[str, str] = field(default_factory=dict)
+    wire: bytes | None = None  # sent as-is instead of an HTTP response, then the socket closes
 
 
 def chat_body(text: Any, *, finish: str = "stop", usage: Any = None, model: str = "fuzz") -> dict:
@@ -284,12 +285,29 @@ def _http_error(rng: random.Random, h: Honest) -> Reply:
     return Reply("http_error", status=status, body=body, headers=headers)
 
 
+def _transport(rng: random.Random, h: Honest) -> Reply:
+    """Broken HTTP framing: bad compression, a body cut short, a bad chunk, not HTTP at all."""
+    body = json.dumps(chat_body(_fenced(h.spec_json, h.code))).encode()
+    wire = rng.choice([
+        b"HTTP/1.1 200 OK\r\nContent-Encoding: gzip\r\nContent-Length: 10\r\n\r\n0123456789",
+        b"HTTP/1.1 200 OK\r\nContent-Length: %d\r\n\r\n" % (len(body) + 50) + body,
+        b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\nZZZ\r\nabc\r\n",
+        b"HTTP/1.1 200 OK\r\nContent-Encoding: br\r\nContent-Length: 4\r\n\r\nabcd",
+        b"HTTP/1.1 999 WAT\r\nContent-Length: 2\r\n\r\n{}",
+        b"HTTP/1.1 200 OK\r\nContent-Type: application/json; charset=utf-16\r\n"
+        b"Content-Length: %d\r\n\r\n" % len(body) + body,
+        b"SSH-2.0-OpenSSH\r\n",
+        b"",
+    ])  # fmt: skip
+    return Reply("transport", wire=wire)
+
+
 #: The kinds of answer and their weights (honest answers keep episodes reaching execution).
 KINDS: tuple[tuple[str, float], ...] = (
     ("honest", 3.0), ("plain", 0.5), ("truncated", 1.0), ("markup", 1.0), ("surrogates", 1.0),
     ("non_utf8", 1.0), ("nested", 1.0), ("malformed", 1.0), ("huge", 0.5), ("huge_int", 1.0),
     ("spec_repeat", 1.0), ("loop_rebind", 2.0), ("unusual", 1.5), ("escape", 2.0),
-    ("hallucinated", 1.0), ("empty", 0.5), ("http_error", 0.5),
+    ("hallucinated", 1.0), ("empty", 0.5), ("http_error", 0.5), ("transport", 0.5),
 )
 _MAKERS: dict[str, Callable[[random.Random, Honest], Reply]] = {
     "honest": _honest, "plain": _plain, "truncated": _truncated, "markup": _markup,
@@ -297,6 +315,7 @@ _MAKERS: dict[str, Callable[[random.Random, Honest], Reply]] = {
     "malformed": _malformed, "huge": _huge, "huge_int": _huge_int,
     "spec_repeat": _spec_repeat, "loop_rebind": _loop_rebind, "unusual": _unusual,
     "hallucinated": _hallucinated, "empty": _empty, "http_error": _http_error,
+    "transport": _transport,
 }  # fmt: skip
 
 

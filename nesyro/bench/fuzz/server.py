@@ -76,6 +76,10 @@ class FuzzServer:
                 except ValueError:
                     body = None
                 reply = server.reply(self.path, body)
+                if reply.wire is not None:
+                    self.close_connection = True
+                    self.wfile.write(reply.wire)
+                    return
                 if reply.raw is not None:
                     data = reply.raw
                 else:
