@@ -114,7 +114,7 @@ class ContentPart(_Body):
     """One part of a multi-part message content (only ``text`` parts carry text)."""
 
     type: str = "text"
-    text: str = ""
+    text: str | None = None
 
 
 class ChatMessage(_Body):
@@ -127,7 +127,7 @@ class ChatMessage(_Body):
             return ""
         if isinstance(self.content, str):
             return self.content
-        return "".join(p if isinstance(p, str) else p.text for p in self.content)
+        return "".join(p if isinstance(p, str) else (p.text or "") for p in self.content)
 
 
 class ChatChoice(_Body):
@@ -564,7 +564,8 @@ class OpenAIEndpoint:
         if len(body) > self.max_body_bytes:
             raise self._too_big(what)
         text = body.decode("utf-8-sig", errors="replace") if isinstance(body, bytes) else body
-        if json_nesting_depth(text, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+        brackets = text.count("[") + text.count("{")  # few brackets: cannot nest deeply
+        if brackets > MAX_JSON_DEPTH and json_nesting_depth(text, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
             raise LLMError(
                 f"malformed response to the {what}: JSON nested deeper than "
                 f"{MAX_JSON_DEPTH} levels",

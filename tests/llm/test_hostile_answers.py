@@ -233,7 +233,7 @@ def test_malformed_bodies_are_one_line_response_errors(body: bytes, reason: str)
 def test_lenient_where_nothing_is_lost() -> None:
     parts = [
         {"type": "text", "text": "a"},
-        {"type": "image_url"},
+        {"type": "image_url", "text": None},
         "b",
         {"type": "text", "text": "c"},
     ]
