@@ -260,10 +260,15 @@ class _BodyBroken(Exception):
     """The connection failed while the body was read (retried like a connection error)."""
 
 
-def _http_errors() -> tuple[tuple[type[BaseException], ...], tuple[type[BaseException], ...]]:
-    """(timeouts, other transport errors) of the HTTP library the openai client uses (httpx,
-    or httpx2 in newer clients): errors while a streamed body is read are raised by it."""
+def _http_errors() -> tuple[
+    tuple[type[BaseException], ...],
+    tuple[type[BaseException], ...],
+    tuple[type[BaseException], ...],
+]:
+    """(timeouts, undecodable bodies, other transport errors) of the HTTP library the openai
+    client uses (httpx, or httpx2 in newer clients): a streamed body's errors come from it."""
     timeouts: list[type[BaseException]] = []
+    decoding: list[type[BaseException]] = []
     others: list[type[BaseException]] = []
     for name in ("httpx2", "httpx"):
         try:
@@ -271,8 +276,9 @@ def _http_errors() -> tuple[tuple[type[BaseException], ...], tuple[type[BaseExce
         except ImportError:
             continue
         timeouts.append(mod.TimeoutException)
+        decoding.append(mod.DecodingError)
         others += [mod.HTTPError, mod.StreamError]
-    return tuple(timeouts), tuple(others)
+    return tuple(timeouts), tuple(decoding), tuple(others)
 
 
 def _one_line(text: str, limit: int = _MAX_MESSAGE) -> str:
@@ -533,7 +539,7 @@ class OpenAIEndpoint:
         declared = str(raw.headers.get("content-length") or "")
         if declared.isdigit() and len(declared) < 20 and int(declared) > self.max_body_bytes:
             raise self._too_big(what)
-        timeouts, broken = _http_errors()
+        timeouts, undecodable, broken = _http_errors()
         buf = bytearray()
         try:
             for chunk in raw.iter_bytes():  # as they arrive: a chunk size would wait to fill
@@ -551,6 +557,12 @@ class OpenAIEndpoint:
                 f"{what} timed out: no answer within {self.timeout_s:g} s "
                 "(raise the timeout, or lower max_tokens)",
                 "timeout",
+            ) from None
+        except undecodable as e:  # a Content-Encoding the body does not follow: its fault
+            raise LLMError(
+                f"malformed response to the {what}: the body could not be decoded "
+                f"({_one_line(str(e) or type(e).__name__, 120)})",
+                "response",
             ) from None
         except broken as e:
             raise _BodyBroken(_one_line(str(e) or type(e).__name__, 120)) from None

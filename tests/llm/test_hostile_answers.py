@@ -585,3 +585,20 @@ def test_a_dripping_body_cannot_hold_a_call_past_its_timeout() -> None:
             chat.complete([{"role": "user", "content": "go"}], 16)
         took = time.perf_counter() - t0
     assert info.value.kind == "timeout" and "more than 1 s" in str(info.value), took
+
+
+def test_a_body_that_does_not_follow_its_content_encoding_is_a_response_error() -> None:
+    served: list[int] = []
+
+    def serve(conn: Any) -> None:
+        served.append(1)
+        body = b"this is not gzip"
+        head = HEAD.replace(b"\r\n\r\n", b"\r\nContent-Encoding: gzip\r\n\r\n")
+        conn.sendall(head % len(body) + body)
+
+    with raw_http(serve) as url:
+        chat = OpenAIChat("m", base_url=url, max_retries=2, backoff_s=0.0)
+        with pytest.raises(LLMError) as info:
+            chat.complete([{"role": "user", "content": "go"}], 16)
+    assert info.value.kind == "response" and "could not be decoded" in str(info.value)
+    assert len(served) == 1  # the body's fault: not retried
