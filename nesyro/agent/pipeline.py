@@ -199,6 +199,9 @@ class NeSyRo:
         depth: int,
     ) -> PolicyNode:
         node = PolicyNode("probe" if probe else "main", goal, depth)
+        if depth == 0 and not probe:
+            # in the trace from the start: an error later still leaves the tree that ran
+            run.trace.root = node
         run.emit("policy", {"node": node})
         verified = self.verification(run, node, goal, hint, probe=probe, frozen=())
         if verified is None:

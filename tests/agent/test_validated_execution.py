@@ -140,3 +140,30 @@ def test_the_run_time_check_refuses_extra_and_stops_short() -> None:
     short = run_policy("pick(a)\n", skills, OBJECTS,
                        expected=[SkillCall("pick", ("a",)), SkillCall("pick", ("b",))])
     assert short.status == "incomplete" and "`pick(b)` never ran" in (short.error or "")
+
+
+class FailsAfter:
+    """The offline writer for ``n`` writes, then an endpoint that timed out for good."""
+
+    def __init__(self, inner: OfflineWriter, n: int) -> None:
+        self.inner, self.n, self.name = inner, n, "fails-after"
+
+    def write(self, request):
+        from nesyro.policy.writer import WriterError, WriterErrorKind
+
+        self.n -= 1
+        if self.n < 0:
+            raise WriterError("the endpoint timed out", WriterErrorKind.TIMEOUT)
+        return self.inner.write(request)
+
+
+def test_an_error_after_a_probe_ran_keeps_the_policy_tree(fd: FastDownward) -> None:
+    """The trace says why every executed step ran, even when the episode ends in an error."""
+    agent = make_agent("nesyro-no-csc", writer=FailsAfter(OfflineWriter(fd), 2), planner=fd,
+                       csc=None)
+    trace = agent.run(make("tabletop"), "interaction-one", "high", 0)
+    assert trace.status == "error" and "timed out" in trace.error
+    assert [s.call for s in trace.trajectory] == ["check_lock(drawer_bottom)"]
+    assert trace.root is not None and trace.root.kind == "main"
+    (_, probe), = trace.root.probes
+    assert probe.status == "grounded" and [s.call for s in probe.executed] == probe.calls

@@ -144,11 +144,22 @@ def _malformed(rng: random.Random, h: Honest) -> Reply:
         {"choices": [{"message": {"content": {"text": "x"}}}]},
         {"choices": [{"message": {"content": h.code}, "finish_reason": ["length"]}]},
     ]
-    pick = rng.randrange(len(variants) + 2)
-    if pick == len(variants):
-        return Reply("malformed_not_json", raw=b"<html>502 Bad Gateway</html>")
-    if pick == len(variants) + 1:
-        return Reply("malformed_truncated_json", raw=json.dumps(chat_body(h.code)).encode()[:-7])
+    content = json.dumps(_fenced(h.spec_json, h.code)).encode()
+    raws = [
+        b"<html>502 Bad Gateway</html>",
+        json.dumps(chat_body(h.code)).encode()[:-7],
+        b'{"choices": [{"message": {"content": %s}}], "usage": {"prompt_tokens": NaN, '
+        b'"completion_tokens": Infinity}}' % content,
+        b'{"choices": [{"message": {"content": %s}}], "usage": {"prompt_tokens": 1e999}}'
+        % content,
+        b'{"choices": [{"message": {"content": "x"}}], "choices": [{"message": {"content": %s}}]}'
+        % content,
+        b'{"choices": [{"message": {"content": %s, "role": {"a": [1e400]}}}], "model": -0.0}'
+        % content,
+    ]
+    pick = rng.randrange(len(variants) + len(raws))
+    if pick >= len(variants):
+        return Reply("malformed_raw", raw=raws[pick - len(variants)])
     return Reply("malformed_body", body=variants[pick])
 
 

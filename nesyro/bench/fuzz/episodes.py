@@ -282,7 +282,9 @@ class _Worker:
 
         chat = OpenAIChat("fuzz", base_url=self.server.base_url, api_key="fuzz", timeout_s=20.0,
                           max_retries=1, backoff_s=0.0, max_retry_after_s=0.05)
-        writer = _Tap(OpenAIWriter("fuzz", llm=chat, max_spec_retries=1),
+        # the case's seed also picks the writer's shape: one answer or T_spec first (l_cot)
+        cot = case.answer_seed % 2 == 1
+        writer = _Tap(OpenAIWriter("fuzz", llm=chat, max_spec_retries=1, cot=cot),
                       OfflineWriter(self.planner), self.server)
         console = Console(file=io.StringIO(), force_terminal=True, width=100)
         method = METHODS.get(case.method)
