@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import sqlite3
 import threading
 import time
@@ -51,9 +52,15 @@ class CassetteMiss(RuntimeError):
     must stop with this error, not treat it as a bad answer and carry on."""
 
 
+_LONE_SURROGATE = re.compile("[\ud800-\udfff]")
+
+
 def canonical_json(value: Any) -> str:
-    """JSON with sorted keys, no whitespace and unescaped unicode: equal requests, equal text."""
-    return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    """JSON with sorted keys, no whitespace and unescaped unicode: equal requests, equal text.
+    A lone surrogate (not encodable as UTF-8, so neither hashable nor storable) is written as
+    its ``\\uXXXX`` escape; every other text, and so every recorded key, is unchanged."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    return _LONE_SURROGATE.sub(lambda m: f"\\u{ord(m.group()):04x}", text)
 
 
 def request_key(kind: str, model: str, params: Mapping[str, Any]) -> str:

@@ -3,6 +3,7 @@ gives the same trace (minus timings); a replay that asks something new fails cle
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 from typing import Any
 
@@ -190,3 +191,18 @@ def test_keys_are_canonical_and_occurrences_replay_in_order(tmp_path: Path) -> N
         got = [rep.lookup("chat", "m", params).response["n"] for _ in range(3)]
         assert got == [1, 2, 2]  # the n-th request gets the n-th answer, then the last
         assert [e["response"]["n"] for e in rep.entries()] == [1, 2]
+
+
+def test_a_lone_surrogate_is_recorded_and_replayed_and_other_keys_do_not_move(
+    tmp_path: Path,
+) -> None:
+    """Issue 19: a prompt or answer holding a lone surrogate (e.g. from a hostile endpoint or
+    an instruction) is stored and replayed; text without one keeps the key it always had."""
+    plain = '{"kind":"chat","model":"m","params":{"p":"ε"}}'.encode()
+    assert request_key("chat", "m", {"p": "ε"}) == hashlib.sha256(plain).hexdigest()
+    params = {"messages": [{"role": "user", "content": "pick \ud800 up"}], "max_tokens": 1}
+    path = tmp_path / "s.sqlite"
+    with Cassette(path, "record") as rec:
+        rec.store("chat", "m", params, {"text": "ok \udfff"}, 0.1)
+    with Cassette(path, "replay") as rep:
+        assert rep.lookup("chat", "m", params).response == {"text": "ok \udfff"}
