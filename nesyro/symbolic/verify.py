@@ -755,6 +755,8 @@ def verify(
             checker.diagnose(items)
         except _Stopped as e:
             stop = e
+        except z3.Z3Exception as e:  # building the encoding (out of memory, say)
+            stop = _Stopped("error", f"Z3 failed: {e}")
         if checker is not None:
             checks = checker.checks
             for it, partners in checker.blamed:
