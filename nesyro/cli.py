@@ -12,6 +12,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from nesyro.envs.base import TASK_TYPES, Level
@@ -37,7 +38,8 @@ class UsageError(Exception):
 
 
 def _fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    # the message may quote an endpoint's or a model's text: printed as text, never as markup
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)
     raise typer.Exit(2)
 
 
@@ -193,8 +195,8 @@ def _print_episode(data: dict[str, Any], brief: bool = False) -> None:
         f"[bold]{data['env']}[/] · {data['task']} ({data['task_type']}) · level "
         f"{data['level']} · seed {data['seed']} · the episode"
     )
-    out.print(f"[bold]Instruction:[/] {data['instruction']}")
-    out.print(f"[bold]Goal conditions:[/] {'; '.join(data['goal'])}")
+    out.print(f"[bold]Instruction:[/] {escape(data['instruction'])}")
+    out.print(f"[bold]Goal conditions:[/] {escape('; '.join(data['goal']))}")
     if not brief:
         _print_observation(data["observation"])
     _print_truth_and_plan(data)
@@ -460,7 +462,7 @@ def _write_run_view(result: Any, trace: str | None, task: str, level: str, seed:
     try:
         page.write_text(trace_page(result.to_json()), encoding="utf-8")
     except (ViewError, OSError) as e:
-        err.print(f"[bold red]error:[/] no page written: {e}", highlight=False)
+        err.print(f"[bold red]error:[/] no page written: {escape(str(e))}", highlight=False)
         return
     opened = open_in_browser(page)
     err.print(f"page written to {page}" + (" (opened in the browser)" if opened else ""))

@@ -240,3 +240,12 @@ def test_methods_lists_the_registry() -> None:
     assert {m["id"] for m in data if m["uses_csc"]} == {"nesyro", "nesyro-no-lc", "nesyro-complete"}
     assert next(m for m in data if m["id"] == "codesift")["paper_name"] == "CaP w/ CodeSift"
     assert "LLM-Planner" in run("methods").stdout
+
+
+def test_an_error_quoting_markup_is_printed_as_text() -> None:
+    """Issue 19: a message quoting text someone else wrote (here a task name) never reaches
+    rich as markup: `[/bold]` neither raises nor styles."""
+    res = run("run", "--task", "[/bold] open [red]x", "--level", "high", "--csc", "none")
+    assert res.returncode == 2
+    assert "unknown task '[/bold] open [red]x'" in res.stderr
+    assert "Traceback" not in res.stderr
