@@ -265,8 +265,8 @@ def run_cmd(
     task: Annotated[
         str | None,
         typer.Option(
-            help="task id or instruction; judged on its goal (default: longhorizon-die, "
-            "unless --instruction is given alone)"
+            help="task id or instruction; judged on its goal (default: longhorizon-die, or the "
+            "environment's first task where it has none; none if --instruction is given alone)"
         ),
     ] = None,
     instruction: Annotated[
@@ -360,10 +360,12 @@ def run_cmd(
         _fail(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
     if instruction is not None and not instruction.strip():
         _fail("--instruction is empty")
-    if task is None and instruction is None:
-        task = "longhorizon-die"
     try:
         environment = make(env)
+        if task is None and instruction is None:
+            # the tabletop's long-horizon die task, or the environment's first task elsewhere
+            ids = [t.id for t in environment.tasks()]
+            task = "longhorizon-die" if "longhorizon-die" in ids else ids[0]
         Level.parse(level)
         # validates task and level
         environment.reset(seed, {"level": level, **({"task": task} if task else {})})

@@ -249,3 +249,10 @@ def test_an_error_quoting_markup_is_printed_as_text() -> None:
     assert res.returncode == 2
     assert "unknown task '[/bold] open [red]x'" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_run_without_a_task_uses_the_environments_own_task() -> None:
+    pytest.importorskip("minigrid")
+    res = run("run", "--env", "babyai-gotolocal", "--seed", "0", "--csc", "none", "--quiet")
+    assert res.returncode == 0, res.stderr[-500:]
+    assert "unknown task" not in res.stderr
