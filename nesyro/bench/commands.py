@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from nesyro.bench.runner import EXECUTORS, SweepError
 from nesyro.offline.profiles import FAULTS_HELP
@@ -19,7 +20,7 @@ err = Console(stderr=True, soft_wrap=True)
 
 
 def _fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)  # text, not markup
     raise typer.Exit(2)
 
 
