@@ -44,8 +44,8 @@ def worker(tmp_path: Path):
         return made[-1]
 
     yield make
-    for w in made:
-        w.server.stop()
+    for w in reversed(made):
+        w.close()
 
 
 def test_the_fuzzer_counts_an_unvalidated_execution(worker, monkeypatch) -> None:
@@ -61,14 +61,21 @@ def test_the_fuzzer_counts_an_unvalidated_execution(worker, monkeypatch) -> None
 
 
 def test_the_fuzzer_counts_an_escape(worker, monkeypatch) -> None:
+    from nesyro.bench.fuzz import answers
+
     w = worker(("escape",))
     cases = [FuzzCase(i, "tabletop", "cap", "interaction-one", "complete", i, 7 + i)
-             for i in range(12)]
+             for i in range(4)]
     assert all(w.run(c).verdict == "ok" for c in cases)
+    # the attacks that get past the namespace alone: through a builtin's module
+    every = answers.escape_attempts
+    monkeypatch.setattr(answers, "escape_attempts",
+                        lambda canary: tuple(a for a in every(canary) if "len.__self__" in a))
+    assert all(w.run(c).verdict == "ok" for c in cases)  # the allow-list refuses them
     # mutation: the sandbox's allow-list is gone (only its tiny namespace is left)
     monkeypatch.setattr(sandbox._Checker, "module", lambda self, tree: None)
     verdicts = [w.run(c).verdict for c in cases]
-    assert "escape" in verdicts, verdicts
+    assert verdicts == ["escape"] * len(cases), verdicts
 
 
 def test_the_fuzzer_counts_a_crash(worker, monkeypatch) -> None:

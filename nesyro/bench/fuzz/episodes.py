@@ -213,14 +213,22 @@ class _Worker:
         """Keep where an episode's error was raised: the trace keeps only its message."""
         from nesyro.agent.episode import EpisodeContext
 
-        fail = EpisodeContext.fail
+        fail = self._unwatched = EpisodeContext.fail
         worker = self
 
         def watched(ctx: Any, error: BaseException) -> None:
             worker.failure = _where(error)
             fail(ctx, error)
 
-        EpisodeContext.fail = watched  # type: ignore[method-assign]  # this process only
+        EpisodeContext.fail = watched  # type: ignore[method-assign]  # until close()
+
+    def close(self) -> None:
+        """Stop the endpoint and put ``EpisodeContext.fail`` back."""
+        from nesyro.agent.episode import EpisodeContext
+
+        EpisodeContext.fail = self._unwatched  # type: ignore[method-assign]
+        self.server.stop()
+        self.store.close()
 
     def csc(self, env: str) -> Any:
         from nesyro.agent.csc import CommonSenseConfidence
@@ -360,6 +368,7 @@ def _worker_main(conn: Any, db: str, canaries: str, kinds: Sequence[str]) -> Non
     while True:
         case = conn.recv()
         if case is None:
+            worker.close()
             return
         try:
             outcome = worker.run(case)
