@@ -240,6 +240,10 @@ def test_methods_lists_the_registry() -> None:
     assert {m["id"] for m in data if m["uses_csc"]} == {"nesyro", "nesyro-no-lc", "nesyro-complete"}
     assert next(m for m in data if m["id"] == "codesift")["paper_name"] == "CaP w/ CodeSift"
     assert "LLM-Planner" in run("methods").stdout
+    executes = {m["id"]: m["executes"] for m in data}
+    assert {k for k, v in executes.items() if v == "as-written"} == {"cap", "codesift"}
+    assert {k for k, v in executes.items() if v == "parsed"} == {"llm-planner", "autogen"}
+    assert all(v == "validated" for k, v in executes.items() if k.startswith(("nesyro", "lemur")))
 
 
 def test_an_error_quoting_markup_is_printed_as_text() -> None:
