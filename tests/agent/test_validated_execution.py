@@ -167,3 +167,10 @@ def test_an_error_after_a_probe_ran_keeps_the_policy_tree(fd: FastDownward) -> N
     assert trace.root is not None and trace.root.kind == "main"
     (_, probe), = trace.root.probes
     assert probe.status == "grounded" and [s.call for s in probe.executed] == probe.calls
+
+
+def test_a_method_must_say_what_it_executes() -> None:
+    from nesyro.agent.methods import Method
+
+    with pytest.raises(ValueError, match="executes must be one of validated, parsed, as-written"):
+        Method("mine", "Mine", "my method", "x:y", executes="everything")  # type: ignore[arg-type]
