@@ -197,10 +197,14 @@ class NeSyRo:
         *,
         probe: bool,
         depth: int,
+        parent: tuple[PolicyNode, int] | None = None,
     ) -> PolicyNode:
+        """``parent``: the policy (and its call index) this probe serves."""
         node = PolicyNode("probe" if probe else "main", goal, depth)
-        if depth == 0 and not probe:
-            # in the trace from the start: an error later still leaves the tree that ran
+        # in the tree from the start: an error later still leaves the tree of what ran
+        if parent is not None:
+            parent[0].probes.append((parent[1], node))
+        elif depth == 0 and not probe:
             run.trace.root = node
         run.emit("policy", {"node": node})
         verified = self.verification(run, node, goal, hint, probe=probe, frozen=())
@@ -264,8 +268,10 @@ class NeSyRo:
                 return node
             run.tried[probe_goal.targets] = run.tried.get(probe_goal.targets, 0) + 1
             run.probes_used += 1
-            child = self.ground(run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1)
-            node.probes.append((n, child))
+            child = self.ground(
+                run, probe_goal.text, probe_goal.items, probe=True, depth=depth + 1,
+                parent=(node, n),
+            )
             part = None
             if child.status != PolicyStatus.GROUNDED and run.probes_used < self.config.max_probes:
                 # Not all of it can be found out from here: find out what can, then look again
@@ -276,8 +282,9 @@ class NeSyRo:
             if part is not None:
                 run.probes_used += 1
                 probe_goal = part
-                child = self.ground(run, part.text, part.items, probe=True, depth=depth + 1)
-                node.probes.append((n, child))
+                child = self.ground(
+                    run, part.text, part.items, probe=True, depth=depth + 1, parent=(node, n)
+                )
             if child.status != PolicyStatus.GROUNDED:
                 node.status, node.reason = (
                     PolicyStatus.PROBE_FAILED,

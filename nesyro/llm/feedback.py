@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol, runtime_checkable
 
-from nesyro.llm.chat import LLM, Completion
+from nesyro.llm.chat import LLM, Completion, LLMError
 from nesyro.llm.prompts import render
 from nesyro.llm.sanitize import sanitize_text
 from nesyro.symbolic.atoms import Atom, GLit, Obj
@@ -318,11 +318,20 @@ class LLMFeedback:
 
     def parts(self, ctx: FeedbackContext) -> FeedbackParts:
         prompt = render_feedback_prompt(ctx, self.prompts)
-        c = self.llm.complete(
-            [{"role": "user", "content": prompt}], self.max_tokens, role="csc_feedback"
-        )
-        self.answers.append(c)
-        text = _answer_text(c)
+        unusable = ""
+        try:
+            c = self.llm.complete(
+                [{"role": "user", "content": prompt}], self.max_tokens, role="csc_feedback"
+            )
+        except LLMError as e:
+            if e.kind.fatal:  # the endpoint is gone: the episode ends, with this reason
+                raise
+            # a malformed answer (or a spent budget) is a failed feedback, not an episode
+            # error: the symbolic facts stand, and the note says why
+            text, unusable = "", f"the feedback model's answer was unusable: {e}"
+        else:
+            self.answers.append(c)
+            text = _answer_text(c)
         found = parse_four_parts(text)
         fallback = _symbolic_parts(ctx)
         values = [fallback.problem, fallback.justification, fallback.solutions, fallback.notes]
@@ -335,6 +344,8 @@ class LLMFeedback:
         if not found and text.strip():
             # unstructured answer: keep it as a note, the facts carry the structure
             values[3] = " ".join(text.split())[:500]
+        if unusable:
+            values[3] = (values[3] + "; " if values[3] else "") + unusable[:300]
         # the symbolic facts are always appended to the notes: probes need the atoms
         if ctx.unknown and not any(a in " ".join(values) for a in ctx.unknown):
             values[3] = (

@@ -174,3 +174,27 @@ def test_a_method_must_say_what_it_executes() -> None:
 
     with pytest.raises(ValueError, match="executes must be one of validated, parsed, as-written"):
         Method("mine", "Mine", "my method", "x:y", executes="everything")  # type: ignore[arg-type]
+
+
+def test_an_error_inside_a_probe_keeps_the_probes_that_ran(
+    fd: FastDownward, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A probe is in its parent's tree from its start: when the episode ends in an error while
+    a probe is still grounding (after its own probe ran), every executed step is in the tree."""
+    from nesyro.agent.pipeline import NeSyRo
+
+    refine = NeSyRo._refine
+
+    def failing(self, run, node, *args, **kwargs):
+        if node.kind == "probe":
+            raise RuntimeError("the endpoint broke while a probe was refined")
+        return refine(self, run, node, *args, **kwargs)
+
+    monkeypatch.setattr(NeSyRo, "_refine", failing)
+    agent = make_agent("nesyro-no-csc", writer=OfflineWriter(fd), planner=fd, csc=None)
+    trace = agent.run(make("tabletop"), "auxiliary-drawer", "high", 0)  # a probe's own probe
+    assert trace.status == "error" and "refined" in trace.error
+    assert trace.trajectory, "something ran before the error"
+    in_tree = [s.call for n in trace.root.walk() for s in n.executed]
+    assert sorted(in_tree) == sorted(s.call for s in trace.trajectory)
+    assert max(n.depth for n in trace.root.walk()) == 2

@@ -602,3 +602,35 @@ def test_a_body_that_does_not_follow_its_content_encoding_is_a_response_error() 
             chat.complete([{"role": "user", "content": "go"}], 16)
     assert info.value.kind == "response" and "could not be decoded" in str(info.value)
     assert len(served) == 1  # the body's fault: not retried
+
+
+def test_a_malformed_feedback_answer_falls_back_to_the_symbolic_facts() -> None:
+    """The CSC feedback model's malformed answer is a failed feedback (the symbolic parts, a
+    note saying why), not an episode error; a fatal endpoint failure still ends the episode."""
+    from nesyro.envs.registry import make
+    from nesyro.llm.feedback import LLMFeedback, feedback_context, parse_four_parts
+    from nesyro.symbolic.belief import History
+    from nesyro.symbolic.calls import SkillCall
+    from nesyro.symbolic.render import object_list, view
+
+    env = make("tabletop")
+    obs, instruction, _ = env.reset(0, {"task": "interaction-one", "level": "high"})
+    belief = History().add(obs).belief()
+    ctx = feedback_context(
+        env.domain, env.objects, belief, SkillCall("open_drawer", ("drawer_top",)),
+        instruction=instruction, observation=view(env.domain, env.objects, belief).text(),
+        object_list=object_list(env.objects), demonstrations="(none)", nesyconf=0.05,
+        threshold=0.2,
+    )  # fmt: skip
+    nested = StubReply(raw=b'{"choices": ' + b"[" * 5000 + b"]" * 5000 + b"}")
+    with StubOpenAIServer(sequence(nested)) as stub:
+        fb = LLMFeedback(OpenAIChat("m", base_url=stub.base_url, max_retries=0))
+        text = fb.feedback(ctx)
+    assert sorted(parse_four_parts(text)) == [1, 2, 3, 4]
+    assert "the feedback model's answer was unusable" in text
+    assert fb.answers == []
+    with StubOpenAIServer(sequence(error_reply(401, "bad key"))) as stub:
+        fb = LLMFeedback(OpenAIChat("m", base_url=stub.base_url, max_retries=0))
+        with pytest.raises(LLMError) as info:
+            fb.feedback(ctx)
+    assert info.value.kind == "auth"
