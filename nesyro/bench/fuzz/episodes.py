@@ -94,13 +94,18 @@ class FuzzSummary:
         n = len(self.outcomes)
         steps = sum(o.steps for o in self.outcomes)
         stops = sum(o.unvalidated_stops for o in self.outcomes)
+        typed = self.typed_errors()
         return (
             f"fuzz: {n} episodes, {sum(self.kinds().values())} hostile answers, {steps} steps "
             f"executed: {self.count('crash')} crashes, {self.count('hang')} hangs, "
             f"{self.count('escape')} escapes, {self.count('unvalidated')} unvalidated "
-            f"executions, {self.count('store_error')} store errors ({stops} runs stopped by "
-            f"the run-time check; {self.seconds:.0f} s)"
+            f"executions, {self.count('store_error')} store errors ({typed} ended on a typed "
+            f"endpoint error, {stops} runs stopped by the run-time check; {self.seconds:.0f} s)"
         )
+
+    def typed_errors(self) -> int:
+        """Episodes that ended, as they should, on a typed one-line endpoint error."""
+        return sum(o.verdict == "ok" and o.episode_status == "error" for o in self.outcomes)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -108,6 +113,7 @@ class FuzzSummary:
             **{v: self.count(v) for v in VERDICTS},
             "steps": sum(o.steps for o in self.outcomes),
             "unvalidated_stops": sum(o.unvalidated_stops for o in self.outcomes),
+            "typed_endpoint_errors": self.typed_errors(),
             "answers": dict(sorted(self.kinds().items())),
             "seconds": round(self.seconds, 1),
             "failures": [
