@@ -21,7 +21,6 @@ Cases run in a worker process, so a hang is killed and counted rather than waite
 from __future__ import annotations
 
 import io
-import json
 import multiprocessing as mp
 import random
 import sys
@@ -30,7 +29,7 @@ import time
 import traceback
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -430,7 +429,13 @@ def run_fuzz(
                     proc = _Process(store, tmp, kinds, 300.0)
                 proc.conn.send(case)
                 if proc.conn.poll(timeout_s):
-                    _, outcome = proc.conn.recv()
+                    try:
+                        _, outcome = proc.conn.recv()
+                    except EOFError:  # the worker died under the case (a segfault, OOM)
+                        proc.proc.join(5)
+                        code = proc.proc.exitcode
+                        proc = None
+                        outcome = FuzzOutcome(case, "crash", f"the worker died (exit {code})")
                 else:
                     proc.kill()
                     proc = None
@@ -446,7 +451,3 @@ def run_fuzz(
                 if proc.proc.is_alive():
                     proc.kill()
     return FuzzSummary(tuple(outcomes), time.perf_counter() - t0)
-
-
-def outcome_json(o: FuzzOutcome) -> str:
-    return json.dumps({**asdict(o), "case": asdict(o.case)})
