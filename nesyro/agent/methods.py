@@ -67,7 +67,8 @@ class Method:
     upper_bound: bool = False
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     aliases: tuple[str, ...] = ()
-    executes: Literal["validated", "parsed", "as-written"] = "validated"
+    #: the claim a method must earn (its grounded nodes carry ``validated``); not the default
+    executes: Literal["validated", "parsed", "as-written"] = "as-written"
 
     def __post_init__(self) -> None:
         if self.executes not in EXECUTES:
@@ -142,14 +143,13 @@ METHODS = MethodRegistry()
 _NESYRO = "nesyro.agent.pipeline:NeSyRo.build"
 for _m in (
     Method("cap", "CaP", "Code as Policies: generate once, execute as written",
-           "nesyro.agent.baselines:CodeAsPolicies.build", executes="as-written"),
+           "nesyro.agent.baselines:CodeAsPolicies.build"),
     Method("lemur", "CaP w/ Lemur",
            "CaP w/ Lemur: NeSyRo's Z3 verification loop only, no validation", _NESYRO,
-           options=MappingProxyType({"use_lc": False, "use_csc": False})),
+           options=MappingProxyType({"use_lc": False, "use_csc": False}), executes="validated"),
     Method("codesift", "CaP w/ CodeSift",
            "CaP w/ CodeSift: pylint, effect summary, semantic match, refinement",
-           "nesyro.agent.baselines:CodeSift.build", aliases=("cap-codesift",),
-           executes="as-written"),
+           "nesyro.agent.baselines:CodeSift.build", aliases=("cap-codesift",)),
     Method("llm-planner", "LLM-Planner",
            "LLM-Planner: re-plan after a failed action, executed prefix frozen",
            "nesyro.agent.baselines:LLMPlanner.build", executes="parsed"),
@@ -157,14 +157,16 @@ for _m in (
            "AutoGen: re-planning with a critic reviewing each plan against the observation",
            "nesyro.agent.baselines:AutoGen.build", executes="parsed"),
     Method("nesyro", "NeSyRo", "NeSyRo: verification + LC/CSC validation + safe probes",
-           _NESYRO, uses_csc=True),
+           _NESYRO, uses_csc=True, executes="validated"),
     Method("nesyro-no-lc", "NeSyRo w/o LC", "NeSyRo without Logic Confidence (CSC only)",
-           _NESYRO, uses_csc=True, options=MappingProxyType({"use_lc": False})),
+           _NESYRO, uses_csc=True, options=MappingProxyType({"use_lc": False}),
+           executes="validated"),
     Method("nesyro-no-csc", "NeSyRo w/o CSC",
            "NeSyRo without Common Sense Confidence (LC only)", _NESYRO,
-           options=MappingProxyType({"use_csc": False})),
+           options=MappingProxyType({"use_csc": False}), executes="validated"),
     Method("nesyro-complete", "NeSyRo-Complete",
            "NeSyRo-Complete: plans on the hidden truth (upper bound)", _NESYRO,
-           uses_csc=True, upper_bound=True, options=MappingProxyType({"oracle": True})),
+           uses_csc=True, upper_bound=True, options=MappingProxyType({"oracle": True}),
+           executes="validated"),
 ):  # fmt: skip
     METHODS.register(_m)
