@@ -1,14 +1,21 @@
-"""CaP at Complete with a writer mistake profile, ours beside the paper's (Table 2, last column).
+"""A writer mistake profile, measured per method, task type and observability level beside the
+paper's Table 2.
 
 The ``llm`` profile (:mod:`nesyro.offline.profiles`) is calibrated so that Code as Policies at the
-Complete level of the tabletop matches the paper's CaP at Complete per task type. This script
-reproduces that: it runs CaP (no CSC model needed) on every tabletop task at Complete over the
-calibration seeds (1000..1039 by default, never used by the benchmark) and the benchmark seeds
-(0..9), and prints SR and GC per task type, with the paper's numbers beside them.
+Complete level of the tabletop matches the paper's CaP at Complete per task type. By default
+this script reproduces that: it runs CaP (no CSC model needed) on every tabletop task at
+Complete over the calibration seeds (1000..1039 by default, never used by the benchmark) and the
+benchmark seeds (0..9), and prints SR and GC per task type, with the paper's numbers beside
+them. ``--methods`` and ``--levels`` widen it to any of the six methods the paper compares and
+any level (NeSyRo runs without CSC, ``nesyro-no-csc``, and stands beside the paper's NeSyRo row,
+labelled as such), with the absolute error of each cell — what a fit of the write-path mistake
+kinds (issue 20) is measured by.
 
     python benchmarks/bench_writer_profile.py                 # llm profile, both seed sets
     python benchmarks/bench_writer_profile.py --profile mild --seeds 0-9
     python benchmarks/bench_writer_profile.py --seeds 1000-1039 --per-task
+    python benchmarks/bench_writer_profile.py --profile llm-v2 --methods llm-planner \\
+        --levels complete,low --seeds 1000-1009 --json out.json
 """
 
 from __future__ import annotations
@@ -28,7 +35,17 @@ from rich.table import Table
 
 CALIBRATION = "1000-1039"
 BENCHMARK = "0-9"
+#: the six methods of the paper's Table 2, by registry id
+PAPER_METHODS = ("cap", "lemur", "codesift", "llm-planner", "autogen", "nesyro-no-csc")
+#: the paper's row a method is compared with, where it is not the method's own paper name
+PAPER_ROW = {"nesyro-no-csc": "NeSyRo"}
+#: how a method's row is labelled, where that is not its paper name
+LABEL = {"nesyro-no-csc": "NeSyRo (ours without CSC)"}
+LEVELS = ("complete", "low", "high", "stochastic")
 _PLANNER: Any = None
+
+Row = tuple[str, str, int, bool, float, int, str, str, str]
+"""(task, task type, seed, success, GC, IA, writer, method, level)."""
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -45,16 +62,57 @@ def parse_seeds(text: str) -> list[int]:
     return out
 
 
-def paper_cap_complete() -> dict[str, dict[str, float]]:
+def _paper_table() -> dict[str, Any]:
     data = json.loads(resources.files("nesyro.data").joinpath("paper_tables.json").read_text())
-    table = data["table2_rlbench"]["data"]
+    return data["table2_rlbench"]["data"]
+
+
+def paper_cap_complete() -> dict[str, dict[str, float]]:
+    table = _paper_table()
     return {tt: {k: v["mean"] for k, v in d["CaP"]["Complete"].items()} for tt, d in table.items()}
 
 
-def _episode(job: tuple[str, int, str, str]) -> tuple[str, str, int, bool, float, int, str]:
-    """One CaP episode at Complete: (task, task_type, seed, success, gc, IA, writer)."""
+def paper_row(method: str) -> str:
+    """The paper's name for the row ``method`` is compared with."""
+    from nesyro.agent.methods import METHODS
+
+    return PAPER_ROW.get(method, METHODS.get(method).paper_name)
+
+
+def label(method: str) -> str:
+    from nesyro.agent.methods import METHODS
+
+    return LABEL.get(method, METHODS.get(method).paper_name)
+
+
+def paper_sr(method: str, level: str) -> dict[str, float]:
+    """The paper's SR per task type for ``method`` at ``level`` (empty if it has no such row)."""
+    out = {}
+    for tt, d in _paper_table().items():
+        cell = d.get(paper_row(method), {}).get(level.capitalize())
+        if cell is not None:
+            out[tt] = float(cell["SR"]["mean"])
+    return out
+
+
+def parse_list(text: str, allowed: tuple[str, ...], what: str) -> list[str]:
+    """A comma-separated list of ``allowed`` values (``all``: every one)."""
+    items = [t.strip().lower() for t in text.split(",") if t.strip()]
+    if items == ["all"]:
+        return list(allowed)
+    bad = [t for t in items if t not in allowed]
+    if bad or not items:
+        raise ValueError(
+            f"unknown {what} {', '.join(bad) or '(none given)'}; choose from {', '.join(allowed)}"
+        )
+    return list(dict.fromkeys(items))
+
+
+def _episode(job: tuple[str, int, str, str, str, str]) -> Row:
+    """One episode (no CSC model): (task, task_type, seed, success, gc, IA, writer, method,
+    level)."""
     global _PLANNER
-    task, seed, profile, env_name = job
+    task, seed, profile, env_name, method, level = job
     from nesyro.agent.build import default_writer, make_agent
     from nesyro.envs.registry import make
     from nesyro.symbolic.planner import FastDownward
@@ -63,26 +121,37 @@ def _episode(job: tuple[str, int, str, str]) -> tuple[str, str, int, bool, float
         _PLANNER = FastDownward(timeout_s=30.0)
     _PLANNER.clear_cache()
     writer = default_writer(_PLANNER, profile, seed)
-    agent = make_agent("cap", writer=writer, planner=_PLANNER, csc=None)
-    tr = agent.run(make(env_name), task, "complete", seed)
+    agent = make_agent(method, writer=writer, planner=_PLANNER, csc=None)
+    tr = agent.run(make(env_name), task, level, seed)
     ok = tr.success and tr.status == "ok"
-    return task, tr.task_type, seed, ok, tr.gc, tr.irreversible_actions, tr.writer
+    return task, tr.task_type, seed, ok, tr.gc, tr.irreversible_actions, tr.writer, method, level
 
 
 def run(
-    profile: str, seeds: list[int], env_name: str = "tabletop", workers: int = 1
-) -> list[tuple[str, str, int, bool, float, int, str]]:
+    profile: str,
+    seeds: list[int],
+    env_name: str = "tabletop",
+    workers: int = 1,
+    methods: tuple[str, ...] = ("cap",),
+    levels: tuple[str, ...] = ("complete",),
+) -> list[Row]:
     from nesyro.envs.registry import make
 
     tasks = [t.id for t in make(env_name).tasks()]
-    jobs = [(t, s, profile, env_name) for t in tasks for s in seeds]
+    jobs = [
+        (t, s, profile, env_name, m, lv)
+        for m in methods
+        for lv in levels
+        for t in tasks
+        for s in seeds
+    ]
     if workers <= 1:
         return [_episode(j) for j in jobs]
     with ProcessPoolExecutor(workers) as pool:
         return list(pool.map(_episode, jobs, chunksize=4))
 
 
-def summarise(rows: list[tuple[str, str, int, bool, float, int, str]], key: int = 1) -> dict:
+def summarise(rows: list[Row], key: int = 1) -> dict:
     acc: dict[str, list[tuple[bool, float, int]]] = defaultdict(list)
     for r in rows:
         acc[r[key]].append((r[3], r[4], r[5]))
@@ -97,13 +166,47 @@ def summarise(rows: list[tuple[str, str, int, bool, float, int, str]], key: int 
     }
 
 
+def cells(rows: list[Row], methods: list[str], levels: list[str]) -> dict[str, Any]:
+    """Per method, level and task type: ours (n, SR, GC, IA), the paper's SR and the absolute
+    error; per method and level also ``mae``, the mean absolute error over task types."""
+    out: dict[str, Any] = {}
+    for m in methods:
+        out[m] = {"paper_row": paper_row(m), "label": label(m), "levels": {}}
+        for lv in levels:
+            by = summarise([r for r in rows if r[7] == m and r[8] == lv])
+            ref = paper_sr(m, lv)
+            types = {}
+            for tt, v in by.items():
+                paper = ref.get(tt)
+                err = abs(v["SR"] - paper) if paper is not None else None
+                types[tt] = {**v, "paper_SR": paper, "abs_error": err}
+            errs = [c["abs_error"] for c in types.values() if c["abs_error"] is not None]
+            out[m]["levels"][lv] = {
+                "by_type": types,
+                "mae": sum(errs) / len(errs) if errs else None,
+            }
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--profile", default="llm", help="none, mild, llm or a rate in [0, 1]")
+    parser.add_argument(
+        "--profile", default="llm", help="none, mild, llm, llm-v2 or a rate in [0, 1]"
+    )
     parser.add_argument(
         "--seeds",
         action="append",
         help=f"seed set(s), e.g. 0-9 (default: {CALIBRATION} and {BENCHMARK}); repeatable",
+    )
+    parser.add_argument(
+        "--methods",
+        default="cap",
+        help=f"comma-separated methods, or all (default cap): {', '.join(PAPER_METHODS)}",
+    )
+    parser.add_argument(
+        "--levels",
+        default="complete",
+        help=f"comma-separated levels, or all (default complete): {', '.join(LEVELS)}",
     )
     parser.add_argument("--env", default="tabletop")
     parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1))
@@ -117,74 +220,116 @@ def main(argv: list[str] | None = None) -> int:
     try:
         parse_faults(args.profile)
         sets = [(s, parse_seeds(s)) for s in (args.seeds or [CALIBRATION, BENCHMARK])]
+        methods = parse_list(args.methods, PAPER_METHODS, "method(s)")
+        levels = parse_list(args.levels, LEVELS, "level(s)")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    paper = paper_cap_complete()
-    console = Console(width=160)
-    out: dict[str, Any] = {"profile": args.profile, "env": args.env, "sets": {}}
+    console = Console(width=200)
+    out: dict[str, Any] = {
+        "profile": args.profile,
+        "env": args.env,
+        "methods": methods,
+        "levels": levels,
+        "sets": {},
+    }
     results = {}
-    for label, seeds in sets:
+    for lbl, seeds in sets:
         t0 = time.perf_counter()
-        rows = run(args.profile, seeds, args.env, args.workers)
-        results[label] = (summarise(rows), summarise(rows, 0), time.perf_counter() - t0)
+        rows = run(args.profile, seeds, args.env, args.workers, tuple(methods), tuple(levels))
+        first = [r for r in rows if r[7] == methods[0] and r[8] == levels[0]]
+        groups = {
+            (m, lv): summarise([r for r in rows if r[7] == m and r[8] == lv])
+            for m in methods
+            for lv in levels
+        }
+        results[lbl] = (groups, summarise(first, 0), time.perf_counter() - t0)
         out["writer"] = rows[0][6] if rows else ""
-        out["sets"][label] = {"by_type": results[label][0], "by_task": results[label][1]}
+        out["sets"][lbl] = {
+            # the first method at the first level (CaP at Complete by default), as before
+            "by_type": summarise(first),
+            "by_task": results[lbl][1],
+            "cells": cells(rows, methods, levels),
+            "seconds": results[lbl][2],
+        }
+    many = len(methods) > 1 or len(levels) > 1
+    what = (
+        f"{label(methods[0])} at {levels[0].capitalize()}"
+        if not many
+        else f"{', '.join(map(label, methods))} at {', '.join(lv.capitalize() for lv in levels)}"
+    )
     table = Table(
-        title=f"CaP at Complete on {args.env}, writer {out.get('writer', '?')} "
+        title=f"{what} on {args.env}, writer {out.get('writer', '?')} "
         f"(profile {args.profile}) vs the paper (Table 2)",
         title_justify="left",
     )
+    if many:
+        table.add_column("method")
+        table.add_column("level")
     table.add_column("task type")
     table.add_column("paper SR", justify="right")
-    for label, _ in sets:
-        table.add_column(f"SR seeds {label}", justify="right")
+    for lbl, _ in sets:
+        table.add_column(f"SR seeds {lbl}", justify="right")
         table.add_column("Δ", justify="right")
+        table.add_column("|Δ|", justify="right")
         table.add_column("GC", justify="right")
         table.add_column("IA/ep", justify="right")
-    types = [t for t in TASK_TYPES if any(t in results[lb][0] for lb, _ in sets)]
-    for tt in [*types, "Total"]:
-        ref = (
-            paper.get(tt, {}).get("SR")
-            if tt != "Total"
-            else sum(paper[t]["SR"] for t in types) / len(types)
-        )
-        cells = [tt, f"{ref:.0f}" if ref is not None else "–"]
-        for label, _ in sets:
-            by = results[label][0]
-            if tt == "Total":
-                rows_n = sum(v["n"] for v in by.values())
-                s = {
-                    k: sum(v[k] * v["n"] for v in by.values()) / rows_n for k in ("SR", "GC", "IA")
-                }
-            else:
-                s = by.get(tt)
-            if s is None:
-                cells += ["–"] * 4
-                continue
-            delta = s["SR"] - ref if ref is not None else 0.0
-            style = "green" if abs(delta) <= 10 else "red"
-            cells += [
-                f"{s['SR']:.1f}",
-                f"[{style}]{delta:+.1f}[/]",
-                f"{s['GC']:.1f}",
-                f"{s['IA']:.2f}",
-            ]
-        table.add_row(*cells)
+    for m in methods:
+        for lv in levels:
+            ref_all = paper_sr(m, lv)
+            types = [t for t in TASK_TYPES if any(t in results[lb][0][(m, lv)] for lb, _ in sets)]
+            for tt in [*types, "Total"]:
+                known = [ref_all[t] for t in types if t in ref_all]
+                ref = (
+                    ref_all.get(tt)
+                    if tt != "Total"
+                    else (sum(known) / len(known) if known else None)
+                )
+                head = [label(m), lv.capitalize()] if many else []
+                cells_ = [*head, tt, f"{ref:.0f}" if ref is not None else "–"]
+                for lbl, _ in sets:
+                    by = results[lbl][0][(m, lv)]
+                    if tt == "Total" and by:
+                        rows_n = sum(v["n"] for v in by.values())
+                        s = {
+                            k: sum(v[k] * v["n"] for v in by.values()) / rows_n
+                            for k in ("SR", "GC", "IA")
+                        }
+                    else:
+                        s = by.get(tt)
+                    if s is None:
+                        cells_ += ["–"] * 5
+                        continue
+                    delta = s["SR"] - ref if ref is not None else None
+                    style = "green" if delta is not None and abs(delta) <= 10 else "red"
+                    mae = out["sets"][lbl]["cells"][m]["levels"][lv]["mae"]
+                    err = mae if tt == "Total" else (abs(delta) if delta is not None else None)
+                    cells_ += [
+                        f"{s['SR']:.1f}",
+                        f"[{style}]{delta:+.1f}[/]" if delta is not None else "–",
+                        f"{err:.1f}" if err is not None else "–",
+                        f"{s['GC']:.1f}",
+                        f"{s['IA']:.2f}",
+                    ]
+                table.add_row(*cells_, end_section=tt == "Total")
     console.print(table)
+    console.print("|Δ| of a Total row: the mean absolute error over its task types")
     if args.per_task:
-        pt = Table(title="per task", title_justify="left")
+        pt = Table(
+            title=f"per task ({label(methods[0])} at {levels[0].capitalize()})",
+            title_justify="left",
+        )
         pt.add_column("task")
-        for label, _ in sets:
-            pt.add_column(f"SR {label}", justify="right")
+        for lbl, _ in sets:
+            pt.add_column(f"SR {lbl}", justify="right")
         tasks = sorted({t for lb, _ in sets for t in results[lb][1]})
         for t in tasks:
             pt.add_row(
                 t, *(f"{results[lb][1].get(t, {}).get('SR', float('nan')):.0f}" for lb, _ in sets)
             )
         console.print(pt)
-    for label, _ in sets:
-        console.print(f"seeds {label}: {results[label][2]:.1f} s")
+    for lbl, _ in sets:
+        console.print(f"seeds {lbl}: {results[lbl][2]:.1f} s")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(out, fh, indent=2)

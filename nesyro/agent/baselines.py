@@ -12,9 +12,10 @@ methods alone.
 * **LLM-Planner** — executes; on a failed action it takes the observation, freezes the executed
   prefix and regenerates the rest.
 * **AutoGen** — the same re-planning, with a separate critic that reviews every plan against the
-  observation before it runs. Offline, the critic steps the plan through the observed facts and
-  the writer's nominal effects and objects to any call whose requirements are known to fail or
-  that no earlier call makes possible.
+  observation before it runs (:mod:`nesyro.policy.critic`). Offline, the critic steps the plan
+  through the observed facts and the writer's nominal effects and objects to any call whose
+  requirements are known to fail or that no earlier call makes possible; a writer that stands
+  for an LLM (the fault injector) may wrap it, so the critic errs as the writer does.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING, Self
 from nesyro.agent.episode import EpisodeContext, Event
 from nesyro.agent.trace import EpisodeTrace, PolicyNode, PolicyStatus, VerificationRound
 from nesyro.envs.base import Environment, Level
+from nesyro.policy.critic import Critic, ReviewRequest, SymbolicCritic, critic_for
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
 from nesyro.symbolic.atoms import Atom
@@ -265,7 +267,13 @@ class LLMPlanner(Baseline):
     method = "llm-planner"
     max_replans = 3
 
-    def review(self, ctx: EpisodeContext, calls: Sequence[SkillCall]) -> str:
+    def review(
+        self,
+        ctx: EpisodeContext,
+        calls: Sequence[SkillCall],
+        executed: Sequence[SkillCall] = (),
+        attempt: int = 0,
+    ) -> str:
         """No critic: every plan runs as written."""
         return ""
 
@@ -290,7 +298,7 @@ class LLMPlanner(Baseline):
                     self.record(ctx, node, result, attempt - 1, False, str(e), len(executed))
                     feedback, previous = str(e), result.code
                     continue
-                critique = self.review(ctx, calls[len(executed) :])
+                critique = self.review(ctx, calls[len(executed) :], executed, attempt - 1)
                 self.record(
                     ctx,
                     node,
@@ -320,18 +328,23 @@ class LLMPlanner(Baseline):
 
 class AutoGen(LLMPlanner):
     method = "autogen"
+    #: the critic before any writer wraps it (:func:`~nesyro.policy.critic.critic_for`)
+    critic: Critic = SymbolicCritic()
 
-    def review(self, ctx: EpisodeContext, calls: Sequence[SkillCall]) -> str:
-        domain, belief = ctx.env.domain, ctx.belief()
-        issues = []
-        for i, call in enumerate(calls):
-            try:
-                g = domain.ground(call.skill, call.args, ctx.objects)
-            except DomainError as e:
-                issues.append(f"{call}: {e}")
-                break
-            for lt in (*g.pre, *g.safety):
-                if belief.value(lt.atom) is not Truth.UNKNOWN and not belief.knows(lt):
-                    issues.append(f"step {i} {call} needs {lt}, but the observation says otherwise")
-            belief = belief.assume(g.effects)
-        return "; ".join(issues)
+    def review(
+        self,
+        ctx: EpisodeContext,
+        calls: Sequence[SkillCall],
+        executed: Sequence[SkillCall] = (),
+        attempt: int = 0,
+    ) -> str:
+        request = ReviewRequest(
+            instruction=ctx.trace.instruction,
+            domain=ctx.env.domain,
+            objects=ctx.objects,
+            belief=ctx.belief(),
+            calls=tuple(calls),
+            executed=tuple(executed),
+            attempt=attempt,
+        )
+        return critic_for(self.writer, self.critic).review(request)

@@ -16,7 +16,15 @@ modes:
 Frozen calls are never touched. The choice of mistakes depends only on the seed and the
 request's content (not on how many requests came before), so runs are reproducible in any
 order and in parallel. A repair recognises its inherited mistakes by the failed code it is
-given (``previous_code``): the injector remembers which mistakes each answer it gave contains.
+given (``previous_code``): the injector remembers which mistakes each answer it gave contains,
+and the belief it was written from.
+
+A profile's **write-path** kinds (:data:`~nesyro.offline.profiles.PATH_KINDS`) hook in where
+the request shows their path — an execution failure in the feedback (re-planning), unknown
+hidden properties of interchangeable objects (partial observability), inherited mistakes (a
+repair) — each with its own seeded draw, so that at rate 0 nothing else changes.
+:meth:`FaultInjector.wrap_critic` makes a critic err at the review kinds' rates. Nothing here
+knows which method asks: a request carries no method, and no rate is keyed by one.
 """
 
 from __future__ import annotations
@@ -33,11 +41,13 @@ from typing import Any
 from nesyro.offline import mistakes as mk
 from nesyro.offline.profiles import FaultProfile
 from nesyro.offline.writer import OfflineWriter, believed_state, causal_links
+from nesyro.policy.critic import Critic, ReviewRequest
 from nesyro.policy.parse import PolicyError, parse_policy
 from nesyro.policy.writer import CodeWriter, WriteRequest, WriterError, WriteResult
+from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
 
-__all__ = ["ALL_FAULTS", "FaultInjector", "FaultRecord", "Mistake"]
+__all__ = ["ALL_FAULTS", "FaultInjector", "FaultRecord", "FaultyCritic", "Mistake"]
 
 Mistake = mk.Mistake
 
@@ -94,6 +104,7 @@ class FaultInjector:
     ) -> None:
         self.profile = profile
         self._memo: dict[str, tuple[mk.Mistake, ...]] = {}
+        self._beliefs: dict[str, Belief] = {}  # the belief each answer was written from
         self.last_records: tuple[FaultRecord, ...] = ()
         self.last_fault: str | None = None
         self.faults: list[str] = []
@@ -164,6 +175,7 @@ class FaultInjector:
             if rng.random()
             >= (profile.fix_named if m.named_by(request.feedback) else profile.fix_unnamed)
         )
+        kept, notes = self._partial_fix(request, profile, inherited, kept)
         scale = 1.0 if request.attempt == 0 else profile.repair_new
         budget = max(0, profile.max_per_write - len(kept))
 
@@ -197,20 +209,23 @@ class FaultInjector:
             if m is not None:
                 fresh.append(m)
         reading += fresh
+        reading += [m for m in kept if m.kind in mk.PATH_READING_KINDS]
+        reading += self._path_readings(request, profile, reading, scale)
         result, reading = self._inner_write(request, reading)
         made: list[mk.Mistake] = list(reading)
 
         # code: the clean answer's body, the hint heeded, kept edits made again, new ones
         draft = _draft(result.code, request)
         if draft is None:
-            return self._finish(request, result, result.code, None, made, kept)
+            return self._finish(request, result, result.code, None, [*made, *notes], kept)
         if profile.heed_hint and not any(m.kind == "hint_ignored" for m in reading):
             draft = _heed_hint(draft, request)
-        for m in (m for m in kept if m.kind in mk.CODE_KINDS):
+        for m in (m for m in kept if m.code_edit in mk.CODE_EDITS):
             out = mk.apply_code(draft, m)
             if out is not None:
                 draft = out
                 made.append(m)
+        draft = self._assume_unobserved(request, profile, draft, made, scale)
         per_call = {k: r * scale for k, r in profile.per_call.items() if r > 0}
         total = sum(per_call.values())
         if total > 0:
@@ -227,14 +242,18 @@ class FaultInjector:
                 if m is not None and out is not None:
                     draft = out
                     made.append(m)
+        draft = self._replan_slips(request, profile, draft, made)
+        draft = self._fix_breaks_other(request, profile, draft, made, inherited, kept)
 
-        # spec: kept slips made again, then new ones (code left as it is)
+        # spec: objects swapped as the code swapped them, kept slips made again, then new ones
         spec: dict[str, Any] | None
         try:
             spec = json.loads(result.spec_json)
         except ValueError:
             spec = None
         if isinstance(spec, dict):
+            for m in (m for m in made if m.kind == "assumed_unobserved"):
+                spec = mk.rename_in_spec(spec, m.params[1], m.params[2])
             for m in (m for m in kept if m.kind in mk.SPEC_KINDS):
                 out_spec = mk.apply_spec(spec, m)
                 if out_spec is not None:
@@ -249,7 +268,151 @@ class FaultInjector:
                     spec = out_spec
                     made.append(m)
         spec_json = json.dumps(spec, indent=2) if isinstance(spec, dict) else result.spec_json
-        return self._finish(request, result, draft.render(), spec_json, made, kept)
+        return self._finish(request, result, draft.render(), spec_json, [*made, *notes], kept)
+
+    # -- write-path kinds (each its own draw: at rate 0 nothing else changes) --------------
+    def _path_rng(self, request: WriteRequest, kind: str) -> random.Random:
+        """The draw for one write-path kind on this request (seed and content alone)."""
+        parts = [str(self._profile_key(request)), kind]
+        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
+        return random.Random(int.from_bytes(digest[:8], "big"))
+
+    def _partial_fix(
+        self,
+        request: WriteRequest,
+        profile: FaultProfile,
+        inherited: Sequence[mk.Mistake],
+        kept: tuple[mk.Mistake, ...],
+    ) -> tuple[tuple[mk.Mistake, ...], list[mk.Mistake]]:
+        """``partial_fix``: of two or more inherited mistakes the feedback names, only the one
+        it names first is fixed; the rest are kept whatever their own draw said."""
+        if profile.partial_fix <= 0 or not inherited:
+            return kept, []
+        named = mk.named_in_order(inherited, request.feedback)
+        rng = self._path_rng(request, "partial_fix")
+        if len(named) < 2 or rng.random() >= profile.partial_fix:
+            return kept, []
+        first = named[0]
+        still = tuple(m for m in inherited if m != first and (m in kept or m in named))
+        note = mk.Mistake(
+            "partial_fix",
+            f"fixed only the first named mistake ({first.detail}); kept {len(named) - 1} more",
+        )
+        return still, [note]
+
+    def _path_readings(
+        self,
+        request: WriteRequest,
+        profile: FaultProfile,
+        reading: Sequence[mk.Mistake],
+        scale: float,
+    ) -> list[mk.Mistake]:
+        """``feedback_ignored`` (a re-plan after a failed action) and
+        ``instruction_over_observation`` (any write; at ``repair_new`` in a repair)."""
+        out: list[mk.Mistake] = []
+        have = {m.kind for m in reading}
+        replan = mk.feedback_kind(request.feedback) == "execution"
+        draws = (
+            ("feedback_ignored", profile.feedback_ignored if replan else 0.0),
+            ("instruction_over_observation", profile.instruction_over_observation * scale),
+        )
+        for kind, p in draws:
+            if p <= 0 or kind in have or self._path_rng(request, kind).random() >= p:
+                continue
+            if kind == "feedback_ignored":
+                m = mk.new_feedback_ignored(request, self._beliefs.get(request.previous_code))
+            else:
+                m = mk.new_instruction_over_observation(request)
+            out += [m] if m is not None else []
+        return out
+
+    def _assume_unobserved(
+        self,
+        request: WriteRequest,
+        profile: FaultProfile,
+        draft: mk.Draft,
+        made: list[mk.Mistake],
+        scale: float,
+    ) -> mk.Draft:
+        """``assumed_unobserved``: with n unobserved interchangeable objects, the chance
+        ``1 - (1 - rate)^n`` that one of the plan's objects is swapped for one of them."""
+        rate = profile.assumed_unobserved * scale
+        if rate <= 0 or any(m.kind == "assumed_unobserved" for m in made):
+            return draft
+        rng = self._path_rng(request, "assumed_unobserved")
+        roll = rng.random()
+        options = mk.unobserved_swaps(draft, request)
+        n = len({new for _, _, new in options})
+        if not n or roll >= 1.0 - (1.0 - rate) ** n:
+            return draft
+        m = mk.new_assumed_unobserved(draft, request, options, rng)
+        out = mk.apply_code(draft, m) if m is not None else None
+        if m is None or out is None:
+            return draft
+        made.append(m)
+        return out
+
+    def _replan_slips(
+        self, request: WriteRequest, profile: FaultProfile, draft: mk.Draft, made: list[mk.Mistake]
+    ) -> mk.Draft:
+        """A re-plan after a failed action (the feedback says ``executing ... failed``):
+        ``invented_object``, then ``repeat_failed_call`` and ``forgot_executed`` (each puts a
+        call back first), once each."""
+        if mk.feedback_kind(request.feedback) != "execution":
+            return draft
+        for kind in ("invented_object", "repeat_failed_call", "forgot_executed"):
+            p = profile.rate(kind)
+            if p <= 0 or any(m.kind == kind for m in made):
+                continue
+            rng = self._path_rng(request, kind)
+            if rng.random() >= p:
+                continue
+            if kind == "invented_object":
+                m = mk.new_invented_object(draft, request, rng)
+            else:
+                m = mk.new_put_back(kind, draft, request, rng)
+            out = mk.apply_code(draft, m) if m is not None else None
+            if m is not None and out is not None:
+                draft = out
+                made.append(m)
+        return draft
+
+    def _fix_breaks_other(
+        self,
+        request: WriteRequest,
+        profile: FaultProfile,
+        draft: mk.Draft,
+        made: list[mk.Mistake],
+        inherited: Sequence[mk.Mistake],
+        kept: Sequence[mk.Mistake],
+    ) -> mk.Draft:
+        """``fix_breaks_other``: a round that fixed an inherited mistake makes a fresh slip on
+        another call (one the fix did not touch)."""
+        fixed = [m for m in inherited if m not in kept and m.kind not in mk.MARKER_KINDS]
+        if profile.fix_breaks_other <= 0 or not fixed:
+            return draft
+        rng = self._path_rng(request, "fix_breaks_other")
+        if rng.random() >= profile.fix_breaks_other:
+            return draft
+        avoid = [
+            m.params[0]
+            for m in fixed
+            if m.code_edit in mk.CODE_EDITS and m.params and isinstance(m.params[0], str)
+        ]
+        m = mk.new_breaking_slip(draft, request, rng, avoid)
+        out = mk.apply_code(draft, m) if m is not None else None
+        if m is None or out is None:
+            return draft
+        made.append(m)
+        return out
+
+    def wrap_critic(self, inner: Critic) -> Critic:
+        """The critic beside this writer: ``inner`` erring at the profile's review rates
+        (``inner`` itself where they are 0, or with no profile)."""
+        p = self.profile
+        if p is None or (p.critic_misses <= 0 and p.critic_false_alarm <= 0):
+            return inner
+        return FaultyCritic(inner, p, self.seed)
 
     def _inner_write(
         self, request: WriteRequest, reading: list[mk.Mistake]
@@ -266,6 +429,8 @@ class FaultInjector:
             elif m.kind == "hint_ignored" and isinstance(writer, OfflineWriter):
                 writer = copy.copy(writer)
                 writer.trust_hints = False
+            elif m.kind in mk.PATH_READING_KINDS:
+                belief = mk.set_values(belief, m.params[0])
         if belief is request.belief and goal is request.goal_hint:
             return writer.write(request), reading
         try:
@@ -291,7 +456,8 @@ class FaultInjector:
         self.last_fault = records[0].kind if records else None
         self.faults.extend(r.kind for r in records)
         self.records.extend(records)
-        self._memo[code] = tuple(made)
+        self._memo[code] = tuple(m for m in made if m.kind not in mk.MARKER_KINDS)
+        self._beliefs[code] = request.belief
         raw = f"```python\n{code}```\n\nT_spec:\n```json\n{spec_json}\n```\n"
         return replace(result, code=code, spec_json=spec_json, raw=raw, writer=self.name)
 
@@ -315,6 +481,60 @@ class FaultInjector:
             ";".join(sorted(map(str, request.belief.false))),
             request.previous_code,
             repr(request.goal_hint),
+        ]
+        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
+        return int.from_bytes(digest[:8], "big")
+
+
+class FaultyCritic:
+    """A critic that errs like an LLM critic: it accepts a plan ``inner`` objects to at rate
+    ``critic_misses``, and objects to a plan ``inner`` accepts at ``critic_false_alarm`` (to a
+    requirement the observation does not show). Each draw is seeded by the fault seed and the
+    review's content — instruction, observation, executed prefix, plan, attempt — alone."""
+
+    def __init__(self, inner: Critic, profile: FaultProfile, seed: int = 0) -> None:
+        self.inner = inner
+        self.profile = profile
+        self.seed = seed
+        self.name = f"{inner.name}+{profile.name}"
+        self.records: list[FaultRecord] = []
+        self.last_records: tuple[FaultRecord, ...] = ()
+
+    def review(self, request: ReviewRequest) -> str:
+        verdict = self.inner.review(request)
+        self.last_records = ()
+        if verdict:
+            kind, p = "critic_misses", self.profile.critic_misses
+        else:
+            kind, p = "critic_false_alarm", self.profile.critic_false_alarm
+        if p <= 0:
+            return verdict
+        rng = random.Random(self._key(request, kind))
+        if rng.random() >= p:
+            return verdict
+        if verdict:
+            out, detail = "", f"accepted a plan it should object to ({verdict})"
+        else:
+            b, objs = request.belief, request.objects
+            out = mk.false_alarm(request.domain, objs, b, request.calls, rng)
+            if not out:
+                return verdict
+            detail = f"objected to a plan it would accept ({out})"
+        record = FaultRecord(kind, -1, detail, request.attempt)
+        self.records.append(record)
+        self.last_records = (record,)
+        return out
+
+    def _key(self, request: ReviewRequest, kind: str) -> int:
+        parts = [
+            str(self.seed),
+            kind,
+            request.instruction,
+            ";".join(map(str, request.executed)),
+            ";".join(map(str, request.calls)),
+            ";".join(sorted(map(str, request.belief.true))),
+            ";".join(sorted(map(str, request.belief.false))),
+            str(request.attempt),
         ]
         digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
         return int.from_bytes(digest[:8], "big")

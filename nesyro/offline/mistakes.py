@@ -21,6 +21,14 @@ in feedback means the feedback *names* it. They come in three layers, applied in
 Code edits find their call by its text, so an edit made on one answer is made again on the
 next wherever that call still appears after the frozen prefix (and silently lapses where it
 does not). Frozen calls are never touched.
+
+The **write-path** kinds (:data:`nesyro.offline.profiles.PATH_KINDS`) reuse these edits (a
+mistake's ``edit`` names the surgery when it is not its kind): ``feedback_ignored`` and
+``instruction_over_observation`` are readings (the belief the writer plans from),
+``assumed_unobserved`` swaps an object in code and T_spec, ``repeat_failed_call`` and
+``forgot_executed`` put a call back first, ``invented_object`` and ``fix_breaks_other`` are
+code slips. What they depend on is read off the request alone — :func:`feedback_kind` tells an
+execution failure from a verifier's violations by the feedback's text.
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ from nesyro.symbolic.goals import GoalItem, Subgoal, Then
 
 __all__ = [
     "CODE_KINDS",
+    "PATH_READING_KINDS",
     "READING_KINDS",
     "SPEC_KINDS",
     "Draft",
@@ -51,6 +60,8 @@ __all__ = [
     "Mistake",
     "apply_code",
     "apply_spec",
+    "failed_call",
+    "feedback_kind",
     "forget",
     "hint_call",
     "hints",
@@ -69,6 +80,12 @@ READING_KINDS = (
 )
 CODE_KINDS = PER_CALL  # mistakes in one call's code (the profile's per-call kinds)
 SPEC_KINDS = ("spec_count", "spec_category", "spec_missing_atom", "spec_extra_atom")
+#: write-path kinds made as readings (a changed belief the writer plans from)
+PATH_READING_KINDS = ("feedback_ignored", "instruction_over_observation")
+#: the code edits :func:`apply_code` makes (a mistake's ``edit``, or its kind)
+CODE_EDITS = (*PER_CALL, "insert_first")
+#: kinds recorded for the record only: nothing to make again on a later answer
+MARKER_KINDS = ("partial_fix",)
 
 
 @dataclass(frozen=True)
@@ -81,6 +98,13 @@ class Mistake:
     params: tuple[Any, ...] = ()
     marks: tuple[str, ...] = ()
     call_index: int = -1
+    #: the code edit it makes when that is not its kind (``assumed_unobserved`` swaps like
+    #: ``wrong_argument``); "" for the kind itself
+    edit: str = ""
+
+    @property
+    def code_edit(self) -> str:
+        return self.edit or self.kind
 
     def named_by(self, feedback: str) -> bool:
         text = feedback.lower()
@@ -422,7 +446,14 @@ def _effects(request: WriteRequest, call: SkillCall) -> tuple[Any, ...]:
 
 
 def apply_code(draft: Draft, m: Mistake) -> Draft | None:
-    """``draft`` with code mistake ``m`` made; None where its call is no longer there."""
+    """``draft`` with code mistake ``m`` made; None where its call is no longer there (or, for
+    a call put back first, where it already is first)."""
+    edit = m.code_edit
+    if edit == "insert_first":
+        text, call0 = m.params
+        if draft.body and draft.body[0].text == text:
+            return None
+        return draft.with_body((Line(text, call0), *draft.body))
     target = m.params[0]
     i = draft.find(target)
     if i is None:
@@ -430,13 +461,13 @@ def apply_code(draft: Draft, m: Mistake) -> Draft | None:
     body = list(draft.body)
     call = body[i].call
     assert call is not None
-    if m.kind == "unknown_object":
+    if edit == "unknown_object":
         _, k, fake = m.params
         if k >= len(call.args):
             return None
         args = (*call.args[:k], fake, *call.args[k + 1 :])
         body[i] = Line(SkillCall(call.skill, args).to_code(), None)
-    elif m.kind == "wrong_argument":
+    elif edit == "wrong_argument":
         _, old, new = m.params
         if old not in call.args:
             return None
@@ -445,15 +476,15 @@ def apply_code(draft: Draft, m: Mistake) -> Draft | None:
             if c is not None and old in c.args:
                 c2 = dataclasses.replace(c, args=tuple(new if a == old else a for a in c.args))
                 body[j] = Line(c2.to_code(), c2)
-    elif m.kind == "missing_step":
+    elif edit == "missing_step":
         del body[i]
-    elif m.kind == "swapped_steps":
+    elif edit == "swapped_steps":
         if i + 1 >= len(body):
             return None
         body[i], body[i + 1] = body[i + 1], body[i]
-    elif m.kind == "syntax_error":
+    elif edit == "syntax_error":
         body[i] = Line(body[i].text[:-1], None)
-    elif m.kind == "hallucinated_skill":
+    elif edit == "hallucinated_skill":
         _, mode, text = m.params
         fake = Line(text, None)
         if mode == "rename":
@@ -463,7 +494,7 @@ def apply_code(draft: Draft, m: Mistake) -> Draft | None:
         else:
             body.insert(i + 1, fake)
     else:
-        raise ValueError(f"unknown code mistake {m.kind!r}")
+        raise ValueError(f"unknown code mistake {m.kind!r} (edit {edit!r})")
     return draft.with_body(body)
 
 
@@ -581,3 +612,346 @@ def apply_spec(spec: dict[str, Any], m: Mistake) -> dict[str, Any] | None:
     else:
         raise ValueError(f"unknown spec edit {op!r}")
     return out
+
+
+# -- write paths: what the request shows -----------------------------------------------------
+_EXECUTED = re.compile(r"executing (?P<call>[A-Za-z_]\w*\(.*?\)) failed:")
+
+
+def feedback_kind(feedback: str) -> str:
+    """What kind of feedback a write gets, read off its text alone: ``"none"``, ``"execution"``
+    (an action failed: ``executing <call> failed: ...``), ``"verification"`` (a verifier's
+    violations, one ``- ...`` line each) or ``"other"`` (a parse error, a critic, a check)."""
+    text = feedback.strip()
+    if not text:
+        return "none"
+    if _EXECUTED.search(text):
+        return "execution"
+    if all(ln.lstrip().startswith("- ") for ln in text.splitlines() if ln.strip()):
+        return "verification"
+    return "other"
+
+
+def failed_call(request: WriteRequest) -> SkillCall | None:
+    """The call an execution failure names (None if the feedback is not one or names no call
+    of the domain)."""
+    from nesyro.policy.parse import PolicyError, parse_policy
+
+    m = _EXECUTED.search(request.feedback)
+    if m is None:
+        return None
+    names = list(_types(request))
+    try:
+        calls = parse_policy(m.group("call") + "\n", request.domain.skill_arities(), names).calls
+    except PolicyError:
+        return None
+    return SkillCall(calls[0].skill, calls[0].args) if len(calls) == 1 else None
+
+
+def set_values(belief: Belief, values: Sequence[tuple[Atom, Truth]]) -> Belief:
+    """``belief`` with each atom set to the given value (an atom of a closed predicate cannot be
+    unknown: it is then known false)."""
+    true, false = set(belief.true), set(belief.false)
+    for atom, v in values:
+        true.discard(atom)
+        false.discard(atom)
+        if v is Truth.TRUE:
+            true.add(atom)
+        elif v is Truth.FALSE and atom.predicate not in belief.closed:
+            false.add(atom)
+    return Belief(frozenset(true), frozenset(false), belief.closed)
+
+
+def _hidden(request: WriteRequest) -> frozenset[str]:
+    return frozenset(p.name for p in request.domain.predicates if p.hidden)
+
+
+def _known(belief: Belief, atom: Atom) -> bool:
+    return belief.value(atom) is not Truth.UNKNOWN
+
+
+def new_feedback_ignored(request: WriteRequest, before: Belief | None) -> Mistake | None:
+    """Forget what an execution failure revealed about the failed call's objects: each atom
+    about them takes the value it had in ``before`` (the belief the failed plan was written
+    from); without it, what is known of their hidden properties becomes unknown again."""
+    call = failed_call(request)
+    if call is None:
+        return None
+    args = set(call.args)
+    now = request.belief
+    atoms = {a for a in (*now.true, *now.false) if args & set(a.args)}
+    if before is not None:
+        atoms |= {a for a in (*before.true, *before.false) if args & set(a.args)}
+        values = [(a, before.value(a)) for a in sorted(atoms) if before.value(a) != now.value(a)]
+    else:
+        hidden = _hidden(request)
+        values = [(a, Truth.UNKNOWN) for a in sorted(atoms) if a.predicate in hidden]
+    if not values:
+        return None
+    shown = ", ".join(str(a) for a, _ in values[:3]) + (" ..." if len(values) > 3 else "")
+    return Mistake(
+        "feedback_ignored",
+        f"ignored what the failure of {call} revealed ({shown})",
+        (tuple(values),),
+        (str(call),),
+    )
+
+
+def new_put_back(
+    kind: str, draft: Draft, request: WriteRequest, rng: random.Random
+) -> Mistake | None:
+    """``repeat_failed_call``: the failed call first again; ``forgot_executed``: an executed
+    call (of the frozen prefix) first again."""
+    if kind == "repeat_failed_call":
+        call = failed_call(request)
+        what = "retries the failed call"
+    else:
+        call = rng.choice(draft.frozen) if draft.frozen else None
+        what = "forgot it already ran"
+    if call is None:
+        return None
+    call = SkillCall(call.skill, call.args)
+    text = call.to_code()
+    if draft.body and draft.body[0].text == text:
+        return None
+    return Mistake(
+        kind, f"{text} first ({what})", (text, call), (text,), len(draft.frozen), "insert_first"
+    )
+
+
+def new_invented_object(draft: Draft, request: WriteRequest, rng: random.Random) -> Mistake | None:
+    """A re-plan names an object that is not in the scene, preferably in place of an argument
+    of the failed call ("the other drawer": ``drawer_4``)."""
+    failed = failed_call(request)
+    gone = set(failed.args) if failed is not None else set()
+    spots = [
+        (i, k)
+        for i, ln in enumerate(draft.body)
+        if ln.call is not None
+        for k in range(len(ln.call.args))
+    ]
+    if not spots:
+        return None
+    near = [(i, k) for i, k in spots if draft.body[i].call.args[k] in gone]  # type: ignore[union-attr]
+    i, k = rng.choice(near or spots)
+    line = draft.body[i]
+    assert line.call is not None
+    fake = _fake_object(request, line.call.args[k])
+    return Mistake(
+        "invented_object",
+        f"{line.call} names {fake}, which is not in the scene",
+        (line.text, k, fake),
+        (fake,),
+        len(draft.frozen) + i,
+        "unknown_object",
+    )
+
+
+def _steps_failing(request: WriteRequest, calls: Sequence[SkillCall]) -> int:
+    """How many calls cannot run in the naive believed state (nominal model)."""
+    from nesyro.symbolic.domain import DomainError, naive_completion
+
+    domain, belief = request.domain, request.belief
+    unknown = belief.unknown(domain.universe(request.objects))
+    state = naive_completion(domain, belief.true, unknown)
+    bad = 0
+    for c in calls:
+        try:
+            g = domain.ground(c.skill, c.args, request.objects)
+        except DomainError:
+            bad += 1
+            continue
+        out = domain.apply(state, g)
+        bad += not out.success
+        state = out.state
+    return bad
+
+
+def unobserved_swaps(draft: Draft, request: WriteRequest) -> list[tuple[int, str, str]]:
+    """``(line, old, new)``: the plan's object ``old`` could be swapped, from body line ``line``
+    on, for ``new`` — an object of its type, sharing its look, that no call uses, the feedback
+    does not name, with a hidden property unknown — and the plan still runs on the naive belief.
+    """
+    hidden = _hidden(request)
+    belief = request.belief
+    unknown = belief.unknown(request.domain.universe(request.objects))
+    unseen = {x for a in unknown if a.predicate in hidden for x in a.args}
+    types = {o.name: o.type for o in request.objects}
+    cat_type = request.domain.conventions.category_type
+    used = {a for c in draft.frozen for a in c.args}
+    used |= {a for ln in draft.body if ln.call for a in ln.call.args}
+    feedback = request.feedback.lower()
+    calls = [ln.call for ln in draft.body if ln.call is not None]
+    base = _steps_failing(request, (*draft.frozen, *calls))
+    out: list[tuple[int, str, str]] = []
+    tried: set[str] = set()
+    for i, ln in enumerate(draft.body):
+        if ln.call is None:
+            continue
+        for old in ln.call.args:
+            if old not in types or types[old] == cat_type or old in tried:
+                continue
+            tried.add(old)
+            look = _look_alikes(request, old)
+            for new in sorted(unseen - used):
+                if types.get(new) != types[old] or re.search(rf"\b{re.escape(new)}\b", feedback):
+                    continue
+                if look and not look & _look_alikes(request, new):
+                    continue
+                swapped = [
+                    SkillCall(c.skill, tuple(new if a == old else a for a in c.args))
+                    if j >= i
+                    else c
+                    for j, c in enumerate(x.call for x in draft.body if x.call is not None)
+                ]
+                if _steps_failing(request, (*draft.frozen, *swapped)) <= base:
+                    out.append((i, old, new))
+    return out
+
+
+def new_assumed_unobserved(
+    draft: Draft, request: WriteRequest, options: Sequence[tuple[int, str, str]], rng: random.Random
+) -> Mistake | None:
+    """Act on a naive assumption about an unobserved object: swap one of the plan's objects for
+    its unchecked look-alike (or the drawer nobody looked into), in code and T_spec alike."""
+    if not options:
+        return None
+    i, old, new = rng.choice(list(options))
+    line = draft.body[i]
+    return Mistake(
+        "assumed_unobserved",
+        f"{old} -> {new}, assumed what was not observed about {new}",
+        (line.text, old, new),
+        (new,),
+        len(draft.frozen) + i,
+        "wrong_argument",
+    )
+
+
+def rename_in_spec(spec: dict[str, Any], old: str, new: str) -> dict[str, Any]:
+    """A copy of ``spec`` naming ``new`` wherever it named ``old``."""
+    text = re.sub(rf"(?<![\w]){re.escape(old)}(?![\w])", new, json.dumps(spec))
+    return json.loads(text)
+
+
+def instruction_objects(request: WriteRequest) -> tuple[str, ...]:
+    """The objects the instruction's words pick out: a subgoal's possible subjects (those that
+    look like its category, if it names one), its target (or every object of a target type),
+    and the objects a literal goal names."""
+    read = read_goal(request)
+    if read is None:
+        return ()
+    domain, objects = request.domain, request.objects
+    looks = domain.conventions.appearance
+    names = {o.name for o in objects}
+    out: list[str] = []
+    for g in read[0]:
+        if isinstance(g, Subgoal):
+            xs = domain.objects_of(objects, g.subject_type)
+            if g.category is not None and looks is not None:
+                xs = tuple(x for x in xs if Atom(looks, (x, g.category)) in request.belief.true)
+            out += xs
+            if g.target in names:
+                out.append(g.target)
+            elif g.target is not None:
+                out += domain.objects_of(objects, g.target)
+        elif isinstance(g, GLit):
+            out += [a for a in g.atom.args if a in names]
+    return tuple(dict.fromkeys(out))
+
+
+def new_instruction_over_observation(request: WriteRequest) -> Mistake | None:
+    """Take the instruction's words over the observation: for the objects they pick out, what
+    the observation reports about their hidden properties, where it differs from the naive
+    default, is disregarded ("a drawer" is any drawer, whether or not it is seen locked)."""
+    from nesyro.symbolic.domain import naive_completion
+
+    named = set(instruction_objects(request))
+    if not named:
+        return None
+    b = request.belief
+    stated = {
+        condition_literal(t).atom.predicate for t in lexicon_for(request.domain).conditions.values()
+    }
+    hidden = _hidden(request) - stated
+    atoms = sorted(a for a in (*b.true, *b.false) if a.predicate in hidden and named & set(a.args))
+    values = []
+    for a in atoms:
+        default = a in naive_completion(request.domain, b.true - {a}, [a])
+        if (b.value(a) is Truth.TRUE) != default:
+            values.append((a, Truth.UNKNOWN))
+    if not values:
+        return None
+    shown = ", ".join(str(a) for a, _ in values[:3]) + (" ..." if len(values) > 3 else "")
+    return Mistake(
+        "instruction_over_observation",
+        f"took the instruction's words over the observation ({shown})",
+        (tuple(values),),
+        tuple(str(a) for a, _ in values),
+    )
+
+
+def named_in_order(mistakes: Sequence[Mistake], feedback: str) -> list[Mistake]:
+    """The mistakes the feedback names, in the order it names them (by its first line that
+    does: a verifier lists its violations one a line)."""
+    lines = [ln for ln in re.split(r"\n|; ", feedback) if ln.strip()]
+    first: list[tuple[int, int, Mistake]] = []
+    for k, m in enumerate(mistakes):
+        at = next((i for i, ln in enumerate(lines) if m.named_by(ln)), None)
+        if at is not None:
+            first.append((at, k, m))
+    return [m for _, _, m in sorted(first, key=lambda t: (t[0], t[1]))]
+
+
+BREAKING_EDITS = ("missing_step", "swapped_steps", "wrong_argument")
+"""The slips a fix may make elsewhere: each breaks an assertion a verifier checks (a needed
+call, an order, an argument)."""
+
+
+def new_breaking_slip(
+    draft: Draft, request: WriteRequest, rng: random.Random, avoid: Sequence[str] = ()
+) -> Mistake | None:
+    """A repair that fixed one thing breaks another: a fresh slip on a call other than the
+    fixed ones (``avoid``: their lines)."""
+    lines = [i for i, ln in enumerate(draft.body) if ln.call is not None and ln.text not in avoid]
+    rng.shuffle(lines)
+    for i in lines:
+        kinds = list(BREAKING_EDITS)
+        rng.shuffle(kinds)
+        for kind in kinds:
+            m = new_code_mistake(kind, draft, i, request, rng)
+            if m is not None and apply_code(draft, m) is not None:
+                return dataclasses.replace(
+                    m,
+                    kind="fix_breaks_other",
+                    detail=f"the fix broke another step: {m.detail}",
+                    edit=kind,
+                )
+    return None
+
+
+def false_alarm(
+    domain: Any,
+    objects: Sequence[Any],
+    belief: Belief,
+    calls: Sequence[SkillCall],
+    rng: random.Random,
+) -> str:
+    """An objection to a plan a critic would accept: a requirement of one of its calls that the
+    observation does not show (preferably one it leaves unknown); "" for an empty plan."""
+    from nesyro.symbolic.domain import DomainError
+
+    worries: list[tuple[int, int, SkillCall, GLit]] = []
+    for i, call in enumerate(calls):
+        try:
+            g = domain.ground(call.skill, call.args, objects)
+        except DomainError:
+            continue
+        for lt in (*g.pre, *g.safety):
+            worries.append((0 if belief.value(lt.atom) is Truth.UNKNOWN else 1, i, call, lt))
+        belief = belief.assume(g.effects)
+    if not worries:
+        return ""
+    best = min(w[0] for w in worries)
+    _, i, call, lt = rng.choice([w for w in worries if w[0] == best])
+    return f"step {i} {call} needs {lt}, but the observation does not show it"

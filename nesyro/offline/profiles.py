@@ -7,8 +7,16 @@ ten-call one), and how a repair round treats the mistakes it inherits (a repair 
 code: it fixes what the feedback names with probability ``fix_named``, anything else with
 ``fix_unnamed``, and makes new mistakes at ``repair_new`` times the first write's rates).
 
-``--faults`` accepts ``none``, ``mild``, ``llm`` or a rate in [0, 1] (today's injector: one of
-the five original kinds in that fraction of first writes, repairs clean) —
+Beyond these, every *write path* has mistake kinds of its own (issue 20): re-planning after a
+failed action (:data:`PER_REPLAN`), initial code under partial observability
+(:data:`PER_OBSERVATION`), repair after a verifier's counterexample (:data:`PER_REPAIR`) and a
+critic's review (:data:`PER_REVIEW`). Their rates depend only on what the writer (or critic)
+sees — the kind of feedback, recognised from its text, how much is unobserved, how long the
+executed history is — and never on which method asks: no profile field, and no code in
+:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm`` leave them all at 0.
+
+``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v2`` or a rate in [0, 1] (today's
+injector: one of the five original kinds in that fraction of first writes, repairs clean) —
 :func:`parse_faults`. The writer never looks at the task's id or type: what differs between
 tasks comes only from what their code and instruction offer to get wrong.
 
@@ -23,13 +31,20 @@ reproduces the table; the clean writer (``none``) scores 100 everywhere.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, fields
 
 __all__ = [
     "LLM",
+    "LLM_V2",
     "MILD",
     "NONE",
+    "PATH_KINDS",
     "PER_CALL",
+    "PER_OBSERVATION",
+    "PER_REPAIR",
+    "PER_REPLAN",
+    "PER_REVIEW",
     "PER_WRITE",
     "PROFILES",
     "FaultProfile",
@@ -38,8 +53,9 @@ __all__ = [
 
 #: The ``--faults`` help text, shared by ``nesyro run`` and ``nesyro bench``.
 FAULTS_HELP = (
-    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper) or a "
-    "rate in [0, 1] (the original five fault kinds on first writes)"
+    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper), "
+    "llm-v2 (experimental, not yet fitted: mistakes on every write path) or a rate in [0, 1] "
+    "(the original five fault kinds on first writes)"
 )
 
 PER_CALL: tuple[str, ...] = (
@@ -67,6 +83,29 @@ PER_WRITE: tuple[str, ...] = (
 """Mistakes a writer makes once per answer (in how it reads the instruction, the observation,
 or writes the T_spec)."""
 
+PER_REPLAN: tuple[str, ...] = (
+    "feedback_ignored",
+    "repeat_failed_call",
+    "forgot_executed",
+    "invented_object",
+)
+"""Mistakes of a re-plan after a failed action (feedback ``executing <call> failed: ...``):
+once per such write each."""
+
+PER_OBSERVATION: tuple[str, ...] = ("assumed_unobserved", "instruction_over_observation")
+"""Mistakes of code written under partial observability (what is unobserved, or what the
+observation says against the instruction's words)."""
+
+PER_REPAIR: tuple[str, ...] = ("partial_fix", "fix_breaks_other")
+"""Mistakes of a repair round that inherits mistakes (once per repair each)."""
+
+PER_REVIEW: tuple[str, ...] = ("critic_misses", "critic_false_alarm")
+"""Mistakes of a critic reviewing a plan (once per review each)."""
+
+PATH_KINDS: tuple[str, ...] = (*PER_REPLAN, *PER_OBSERVATION, *PER_REPAIR, *PER_REVIEW)
+"""The write-path kinds (issue 20): each has its own seeded draw, so a profile that leaves them
+at 0 behaves exactly as before they existed."""
+
 
 @dataclass(frozen=True)
 class FaultProfile:
@@ -89,6 +128,31 @@ class FaultProfile:
     when the instruction carries a hint: "in a dark room" does not make the code switch the
     light on first), and T_spec-only slips with correct code:
     ``spec_count``, ``spec_category``, ``spec_missing_atom``, ``spec_extra_atom``.
+
+    Re-planning after a failed action, once per re-plan each: ``feedback_ignored`` (what the
+    failure revealed about the failed call's objects is forgotten: the re-plan is written from
+    the belief the failed plan was written from, for those objects), ``repeat_failed_call``
+    (the failed call is put back first), ``forgot_executed`` (an already executed call is put
+    back first — only with an executed history), ``invented_object`` (a call names an object
+    that is not in the scene, preferably in place of the failed call's: "the other drawer").
+
+    Under partial observability: ``assumed_unobserved`` (per unobserved interchangeable object
+    — one of a type the plan uses, sharing its look, with a hidden property unknown — the
+    chance that the code acts on a naive assumption about it: the plan's object is swapped for
+    the unchecked look-alike or drawer, in code *and* T_spec, so only a check of what is known
+    catches it; more unobserved, more likely), ``instruction_over_observation`` (per write:
+    for the objects the instruction's words pick out, what the observation reports about their
+    hidden properties is disregarded and the naive default taken — "a drawer" is any drawer,
+    locked or not).
+
+    Repair, once per repair round that inherits mistakes: ``partial_fix`` (of several
+    inherited mistakes the feedback names, only the one it names first is fixed; the others are
+    kept), ``fix_breaks_other`` (after a fix, a new slip — a dropped, swapped or re-argued call
+    — breaks another assertion).
+
+    Critique, once per review (:meth:`nesyro.offline.faults.FaultInjector.wrap_critic`):
+    ``critic_misses`` (a plan the critic should object to is accepted), ``critic_false_alarm``
+    (a plan it would accept is objected to).
 
     ``heed_hint``: the writer acts on "in a dark room" (switches the light on first) unless it
     makes the ``hint_ignored`` mistake. ``first_only``: mistakes only on first attempts and a
@@ -113,6 +177,16 @@ class FaultProfile:
     spec_category: float = 0.0
     spec_missing_atom: float = 0.0
     spec_extra_atom: float = 0.0
+    feedback_ignored: float = 0.0
+    repeat_failed_call: float = 0.0
+    forgot_executed: float = 0.0
+    invented_object: float = 0.0
+    assumed_unobserved: float = 0.0
+    instruction_over_observation: float = 0.0
+    partial_fix: float = 0.0
+    fix_breaks_other: float = 0.0
+    critic_misses: float = 0.0
+    critic_false_alarm: float = 0.0
     fix_named: float = 1.0
     fix_unnamed: float = 1.0
     repair_new: float = 0.0
@@ -132,7 +206,9 @@ class FaultProfile:
             raise ValueError(f"fault profile {self.name!r}: max_per_write must be at least 1")
 
     def rate(self, kind: str) -> float:
-        if kind not in PER_CALL and kind not in PER_WRITE:
+        """The rate of mistake ``kind`` (keyed by the kind alone: there is nothing else to key
+        it by)."""
+        if kind not in PER_CALL and kind not in PER_WRITE and kind not in PATH_KINDS:
             raise ValueError(f"unknown mistake kind {kind!r}")
         return float(getattr(self, kind))
 
@@ -145,8 +221,14 @@ class FaultProfile:
         return {k: self.rate(k) for k in PER_WRITE}
 
     @property
+    def per_path(self) -> dict[str, float]:
+        """The write-path kinds' rates (re-plan, observation, repair, review)."""
+        return {k: self.rate(k) for k in PATH_KINDS}
+
+    @property
     def is_clean(self) -> bool:
-        return not self.heed_hint and not any(self.rate(k) for k in (*PER_CALL, *PER_WRITE))
+        kinds = (*PER_CALL, *PER_WRITE, *PATH_KINDS)
+        return not self.heed_hint and not any(self.rate(k) for k in kinds)
 
     def as_dict(self) -> dict[str, object]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "doc"}
@@ -217,12 +299,36 @@ LLM = FaultProfile(
     ),
 )
 
-PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM)}
+LLM_V2 = dataclasses.replace(
+    LLM,
+    name="llm-v2",
+    feedback_ignored=0.35,
+    repeat_failed_call=0.2,
+    forgot_executed=0.1,
+    invented_object=0.05,
+    assumed_unobserved=0.35,
+    instruction_over_observation=0.05,
+    partial_fix=0.3,
+    fix_breaks_other=0.15,
+    critic_misses=0.3,
+    critic_false_alarm=0.1,
+    doc=(
+        "EXPERIMENTAL, NOT YET FITTED. The llm profile's rates plus hand-set starting rates for "
+        "the write-path kinds of issue 20 (re-planning after a failed action, code under "
+        "partial observability, repair, critique), so that they can be exercised and measured; "
+        "the fit on the paper's Complete and Low columns (calibration seeds 1000..1039, never "
+        "the benchmark's 0..9) is later work, and no number in the README comes from this "
+        "profile."
+    ),
+)
+
+PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V2)}
 
 
 def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
-    """``none``/``mild``/``llm`` -> that profile; a number (or numeric text) in [0, 1] -> the
-    float (today's injector); anything else is refused with one line."""
+    """A profile's name (``none``/``mild``/``llm``/``llm-v2``) -> that profile; a number (or
+    numeric text) in [0, 1] -> the float (today's injector); anything else is refused with one
+    line."""
     if isinstance(value, FaultProfile):
         return value
     if value is None:
@@ -239,6 +345,7 @@ def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | flo
             rate = -1.0
     if not 0.0 <= rate <= 1.0:
         raise ValueError(
-            f"unknown fault profile {str(value)!r}; choose none, mild, llm or a rate in [0, 1]"
+            f"unknown fault profile {str(value)!r}; choose {', '.join(PROFILES)} or a rate in "
+            "[0, 1]"
         )
     return rate
