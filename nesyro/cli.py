@@ -322,6 +322,9 @@ def run_cmd(
     replay: Annotated[str | None, typer.Option(help="answer LLM calls from this SQLite")] = None,
     max_tokens_per_episode: Annotated[int | None, typer.Option(help="LLM token cap")] = None,
     max_llm_calls: Annotated[int | None, typer.Option(help="LLM call cap per episode")] = None,
+    max_llm_seconds: Annotated[
+        float | None, typer.Option(help="seconds an episode may wait on LLMs, retries included")
+    ] = None,
     config: Annotated[str | None, typer.Option(help="TOML settings; flags override it")] = None,
     show_episode: Annotated[
         bool,
@@ -382,6 +385,7 @@ def run_cmd(
             replay=replay,
             max_tokens_per_episode=max_tokens_per_episode,
             max_llm_calls=max_llm_calls,
+            max_llm_seconds=max_llm_seconds,
             epsilon=epsilon,
         )
         need = METHODS.get(method).uses_csc and not no_csc and settings.csc.model != "none"

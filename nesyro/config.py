@@ -17,6 +17,7 @@ model = "embedded"                    # embedded | llamacpp:/path.gguf | hf:NAME
 epsilon = 0.2
 max_tokens_per_episode = 20000
 max_llm_calls = 30
+max_llm_seconds = 600                 # wall time an episode may wait on LLMs
 ```
 
 The file is an I/O edge, so it is read into frozen pydantic models that refuse unknown keys,
@@ -108,6 +109,7 @@ class RunSettings(_Section):
     epsilon: float | None = Field(None, ge=0, le=1)
     max_tokens_per_episode: int | None = Field(None, ge=1)
     max_llm_calls: int | None = Field(None, ge=1)
+    max_llm_seconds: float | None = Field(None, gt=0)
     max_verify_rounds: int | None = Field(None, ge=1, le=20)
     max_depth: int | None = Field(None, ge=0, le=10)
     max_probes: int | None = Field(None, ge=0, le=100)
@@ -175,6 +177,7 @@ CLI_FLAGS: dict[str, str] = {
     "epsilon": "run.epsilon",
     "max_tokens_per_episode": "run.max_tokens_per_episode",
     "max_llm_calls": "run.max_llm_calls",
+    "max_llm_seconds": "run.max_llm_seconds",
     "max_verify_rounds": "run.max_verify_rounds",
 }
 

@@ -311,7 +311,7 @@ def from_settings(
     llm_s, csc_s, run_s = settings.llm, settings.csc, settings.run
     cassette = make_cassette(llm_s.record, llm_s.replay)
     usage = UsageLog()
-    budget = Budget(run_s.max_tokens_per_episode, run_s.max_llm_calls)
+    budget = Budget(run_s.max_tokens_per_episode, run_s.max_llm_calls, run_s.max_llm_seconds)
     api_key = os.environ.get(llm_s.api_key_env) if llm_s.api_key_env else None
     kind, model = parse_spec(llm_s.writer, llm_s.model)
     llm: LLM | None = None

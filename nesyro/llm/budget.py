@@ -1,4 +1,4 @@
-"""Per-episode caps on LLM use: tokens and calls.
+"""Per-episode caps on LLM use: tokens, calls and seconds.
 
 A paid endpoint, or a slow local one, must not let one stubborn episode (a model that never
 writes a valid spec, a probe loop) spend without bound. :class:`Budget` counts the generative
@@ -8,6 +8,11 @@ and has its own ``csc_calls`` count). A call that would exceed a cap is refused 
 sent with ``WriterError("LLM budget exhausted: …")``, which the pipeline records as the reason
 its policy could not be written; the episode then ends cleanly.
 
+The seconds cap bounds the wall time an episode may spend waiting on LLMs (the calls above,
+their retries and backoffs included): an endpoint that answers slowly, or keeps asking to
+retry later, ends the episode's writing cleanly instead of holding a sweep for hours. A call
+already under way is bounded by its own timeout, not interrupted.
+
 Prompt tokens are not known before a call, so the check estimates them (4 characters per
 token, rounded up, which over-counts for code and English) and also lowers ``max_tokens`` to
 what is left; the real ``usage`` is added afterwards.
@@ -16,6 +21,7 @@ what is left; the real ``usage`` is added afterwards.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,8 +51,10 @@ class Budget:
 
     max_tokens_per_episode: int | None = None
     max_llm_calls: int | None = None
+    max_llm_seconds: float | None = None
     tokens_used: int = 0
     calls_used: int = 0
+    seconds_used: float = 0.0
     refused: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -54,10 +62,15 @@ class Budget:
             v = getattr(self, name)
             if v is not None and v < 1:
                 raise ValueError(f"{name} must be at least 1 (or None for no cap), got {v}")
+        if self.max_llm_seconds is not None and not self.max_llm_seconds > 0:
+            raise ValueError(
+                f"max_llm_seconds must be positive (or None for no cap), got {self.max_llm_seconds}"
+            )
 
     def start_episode(self) -> None:
         self.tokens_used = 0
         self.calls_used = 0
+        self.seconds_used = 0.0
 
     @property
     def tokens_left(self) -> int | None:
@@ -75,6 +88,11 @@ class Budget:
             raise self._refuse(
                 f"{self.calls_used} of {self.max_llm_calls} LLM calls used this episode "
                 "(--max-llm-calls)"
+            )
+        if self.max_llm_seconds is not None and self.seconds_used >= self.max_llm_seconds:
+            raise self._refuse(
+                f"{self.seconds_used:.1f} of {self.max_llm_seconds:g} s of LLM time used this "
+                "episode (--max-llm-seconds)"
             )
         left = self.tokens_left
         if left is None:
@@ -111,7 +129,11 @@ class BudgetedLLM:
         self, messages: Sequence[Message], max_tokens: int, *, role: str = "llm"
     ) -> Completion:
         allowed = self.budget.admit(estimate_tokens(messages), max_tokens)
-        c = self.llm.complete(messages, allowed, role=role)
+        t0 = time.monotonic()
+        try:
+            c = self.llm.complete(messages, allowed, role=role)
+        finally:  # a failed call's wait counts too (its retries, its backoff)
+            self.budget.seconds_used += time.monotonic() - t0
         self.budget.charge(c.prompt_tokens, c.completion_tokens)
         return c
 
@@ -139,6 +161,10 @@ class BudgetedWriter:
     def write(self, request: WriteRequest) -> WriteResult:
         estimate = math.ceil(len(request.prompt) / CHARS_PER_TOKEN)
         self.budget.admit(estimate, 1)
-        result = self.writer.write(request)
+        t0 = time.monotonic()
+        try:
+            result = self.writer.write(request)
+        finally:
+            self.budget.seconds_used += time.monotonic() - t0
         self.budget.charge(result.prompt_tokens, result.completion_tokens, result.llm_calls)
         return result
