@@ -221,10 +221,7 @@ class FaultInjector:
         if profile.heed_hint and not any(m.kind == "hint_ignored" for m in reading):
             draft = _heed_hint(draft, request)
         for m in (m for m in kept if m.code_edit in mk.CODE_EDITS):
-            out = mk.apply_code(draft, m)
-            if out is not None:
-                draft = out
-                made.append(m)
+            draft = _applied(draft, m, made)
         draft = self._assume_unobserved(request, profile, draft, made, scale)
         per_call = {k: r * scale for k, r in profile.per_call.items() if r > 0}
         total = sum(per_call.values())
@@ -237,11 +234,7 @@ class FaultInjector:
                 if i is None:
                     continue
                 kind = rng.choices(list(per_call), weights=list(per_call.values()))[0]
-                m = mk.new_code_mistake(kind, draft, i, request, rng)
-                out = mk.apply_code(draft, m) if m is not None else None
-                if m is not None and out is not None:
-                    draft = out
-                    made.append(m)
+                draft = _applied(draft, mk.new_code_mistake(kind, draft, i, request, rng), made)
         draft = self._replan_slips(request, profile, draft, made)
         draft = self._fix_breaks_other(request, profile, draft, made, inherited, kept)
 
@@ -345,12 +338,7 @@ class FaultInjector:
         n = len({new for _, _, new in options})
         if not n or roll >= 1.0 - (1.0 - rate) ** n:
             return draft
-        m = mk.new_assumed_unobserved(draft, request, options, rng)
-        out = mk.apply_code(draft, m) if m is not None else None
-        if m is None or out is None:
-            return draft
-        made.append(m)
-        return out
+        return _applied(draft, mk.new_assumed_unobserved(draft, request, options, rng), made)
 
     def _replan_slips(
         self, request: WriteRequest, profile: FaultProfile, draft: mk.Draft, made: list[mk.Mistake]
@@ -371,10 +359,7 @@ class FaultInjector:
                 m = mk.new_invented_object(draft, request, rng)
             else:
                 m = mk.new_put_back(kind, draft, request, rng)
-            out = mk.apply_code(draft, m) if m is not None else None
-            if m is not None and out is not None:
-                draft = out
-                made.append(m)
+            draft = _applied(draft, m, made)
         return draft
 
     def _fix_breaks_other(
@@ -399,12 +384,7 @@ class FaultInjector:
             for m in fixed
             if m.code_edit in mk.CODE_EDITS and m.params and isinstance(m.params[0], str)
         ]
-        m = mk.new_breaking_slip(draft, request, rng, avoid)
-        out = mk.apply_code(draft, m) if m is not None else None
-        if m is None or out is None:
-            return draft
-        made.append(m)
-        return out
+        return _applied(draft, mk.new_breaking_slip(draft, request, rng, avoid), made)
 
     def wrap_critic(self, inner: Critic) -> Critic:
         """The critic beside this writer: ``inner`` erring at the profile's review rates
@@ -560,6 +540,16 @@ def _split(code: str, request: WriteRequest) -> _Code | None:
 def _fresh(made: Sequence[mk.Mistake], kept: Sequence[mk.Mistake]) -> int:
     return sum(1 for m in made if m not in kept)
 
+
+
+def _applied(draft: mk.Draft, m: mk.Mistake | None, made: list[mk.Mistake]) -> mk.Draft:
+    """``draft`` with ``m`` made in its code (and ``m`` recorded in ``made``), or ``draft``
+    unchanged where there is no mistake or it cannot be made there."""
+    out = mk.apply_code(draft, m) if m is not None else None
+    if m is None or out is None:
+        return draft
+    made.append(m)
+    return out
 
 def _draft(code: str, request: WriteRequest) -> mk.Draft | None:
     split = _split(code, request)

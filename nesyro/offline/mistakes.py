@@ -688,7 +688,7 @@ def new_feedback_ignored(request: WriteRequest, before: Belief | None) -> Mistak
         values = [(a, Truth.UNKNOWN) for a in sorted(atoms) if a.predicate in hidden]
     if not values:
         return None
-    shown = ", ".join(str(a) for a, _ in values[:3]) + (" ..." if len(values) > 3 else "")
+    shown = _first_atoms(values)
     return Mistake(
         "feedback_ignored",
         f"ignored what the failure of {call} revealed ({shown})",
@@ -882,13 +882,18 @@ def new_instruction_over_observation(request: WriteRequest) -> Mistake | None:
             values.append((a, Truth.UNKNOWN))
     if not values:
         return None
-    shown = ", ".join(str(a) for a, _ in values[:3]) + (" ..." if len(values) > 3 else "")
+    shown = _first_atoms(values)
     return Mistake(
         "instruction_over_observation",
         f"took the instruction's words over the observation ({shown})",
         (tuple(values),),
         tuple(str(a) for a, _ in values),
     )
+
+
+def _first_atoms(values: Sequence[tuple[Atom, Truth]]) -> str:
+    """The first three atoms of ``values``, for a mistake's description."""
+    return ", ".join(str(a) for a, _ in values[:3]) + (" ..." if len(values) > 3 else "")
 
 
 def named_in_order(mistakes: Sequence[Mistake], feedback: str) -> list[Mistake]:
