@@ -183,8 +183,7 @@ class NeSyRo:
         return run.run(self._episode)
 
     def _episode(self, run: NeSyRoEpisode) -> None:
-        root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)
-        run.trace.root = root
+        root = self.ground(run, run.trace.instruction, None, probe=False, depth=0)  # trace.root
         if root.status == PolicyStatus.GROUNDED:
             run.execute(root, probe=False)
 
