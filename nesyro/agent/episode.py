@@ -225,13 +225,7 @@ class EpisodeContext:
         does, the only calls that reach the world are those, in order — a call that differs
         stops the run as ``unvalidated_call`` before the environment sees it. A method's
         generated code (``GENERATED``) runs as written."""
-        expected: tuple[SkillCall, ...] | None = None
-        if node.status == PolicyStatus.GROUNDED:
-            if node.calls and len(node.validated) != len(node.calls):
-                raise RuntimeError(
-                    "a grounded policy must carry the calls that were validated (node.validated)"
-                )
-            expected = node.validated
+        expected = node.validated if node.status == PolicyStatus.GROUNDED else None
 
         def on_step(step: ExecutedStep) -> None:
             self.emit("step", {"step": step})

@@ -298,8 +298,8 @@ class NeSyRo:
                 return node
             spec, calls, code = verified
             lc_goal = hint if probe and hint else spec_goal(run.env.domain, spec)
-        node.status, node.code, node.calls = PolicyStatus.GROUNDED, code, [str(c) for c in calls]
-        node.validated = tuple(calls)  # what the execution of node.code may do, call by call
+        # what the execution of node.code may do, call by call
+        node.status, node.code, node.validated = PolicyStatus.GROUNDED, code, tuple(calls)
         run.emit("grounded", {"node": node})
         return node
 

@@ -118,15 +118,20 @@ class PolicyNode:
     probes: list[tuple[int, PolicyNode]] = field(default_factory=list)  # (index n, child)
     refinements: list[int] = field(default_factory=list)  # frozen-prefix lengths
     code: str = ""
-    calls: list[str] = field(default_factory=list)
     executed: list[ExecutedStep] = field(default_factory=list)
-    #: the calls verification and validation passed (``calls`` as SkillCalls): a grounded
-    #: node's execution may make exactly these, in order. Not serialised: ``calls`` says it.
-    validated: tuple[SkillCall, ...] = field(default=(), repr=False)
+    #: the calls verification and validation passed: a grounded node's execution may make
+    #: exactly these, in order (serialised as ``calls``)
+    validated: tuple[SkillCall, ...] = ()
+
+    @property
+    def calls(self) -> list[str]:
+        """The validated calls as code, one per call."""
+        return [str(c) for c in self.validated]
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
-        d.pop("validated", None)
+        del d["validated"]
+        d["calls"] = self.calls
         d["probes"] = [{"at": n, "policy": child.to_json()} for n, child in self.probes]
         return d
 

@@ -27,6 +27,7 @@ from nesyro.envs.registry import make
 from nesyro.policy.writer import WriteRequest, WriteResult
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief
+from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.planner import FastDownward
 
 CLOSE = "[/bold]"
@@ -68,7 +69,7 @@ def hostile_events() -> list[tuple[str, dict[str, object]]]:
     validation = SkillValidation(
         0, f"open_drawer({CLOSE})", 0.2, None, f"status{RED}", 0.2, 0.5, False, HOSTILE, "csc"
     )
-    node.calls = [f"open_drawer({CLOSE})", RED]
+    node.validated = (SkillCall("open_drawer", (CLOSE,)), SkillCall(RED))
     node.status = PolicyStatus.VERIFICATION_FAILED
     node.reason = f"verification failed: {HOSTILE}"
     trace.root = node
