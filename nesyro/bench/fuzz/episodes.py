@@ -123,17 +123,18 @@ class FuzzSummary:
         }
 
 
-def _available_envs(envs: Sequence[str]) -> list[str]:
+def _env_tasks(envs: Sequence[str]) -> dict[str, list[str]]:
+    """The task ids of each environment that can be made here (in ``envs``' order)."""
     from nesyro.envs.registry import make
 
-    out = []
+    out: dict[str, list[str]] = {}
     for name in envs:
         try:
-            make(name)
+            env = make(name)
         except Exception as e:  # a plug-in whose extra is missing (minigrid): say so, skip it
             print(f"fuzz: skipping {name}: {type(e).__name__}: {e}", file=sys.stderr)
             continue
-        out.append(name)
+        out[name] = [t.id for t in env.tasks()]
     return out
 
 
@@ -146,16 +147,15 @@ def plan_cases(
     """``episodes`` cases drawn from ``random.Random(seed)``: environments and methods in
     turn, tasks and levels at random, episode seeds from ``seed * 100_000`` on."""
     from nesyro.agent.methods import METHODS
-    from nesyro.envs.registry import make
 
-    names = _available_envs(envs)
+    tasks = _env_tasks(envs)
+    names = list(tasks)
     if not names:
         raise ValueError("no environment to fuzz: none of " + ", ".join(envs) + " could be made")
     ids = list(methods) if methods else list(METHODS.ids())
     for m in ids:
         METHODS.get(m)  # ValueError naming the methods if unknown
     rng = random.Random(seed)
-    tasks = {n: [t.id for t in make(n).tasks()] for n in names}
     levels = ("high", "low", "stochastic", "complete")
     return [
         FuzzCase(
