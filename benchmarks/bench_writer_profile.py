@@ -21,6 +21,7 @@ kinds (issue 20) is measured by.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -108,7 +109,39 @@ def parse_list(text: str, allowed: tuple[str, ...], what: str) -> list[str]:
     return list(dict.fromkeys(items))
 
 
-def _episode(job: tuple[str, int, str, str, str, str]) -> Row:
+def with_overrides(profile: str, sets: list[str] | None) -> Any:
+    """``profile`` (a name or a rate) with ``kind=rate`` overrides applied: the profile a fit
+    tries without editing :mod:`nesyro.offline.profiles` (ValueError naming a bad one)."""
+    from nesyro.offline.profiles import FaultProfile, parse_faults
+
+    base = parse_faults(profile)
+    if not sets:
+        return profile
+    if not isinstance(base, FaultProfile):
+        raise ValueError(f"--set needs a named profile, not the rate {profile!r}")
+    known = {f.name: f.type for f in dataclasses.fields(FaultProfile)}
+    changes: dict[str, Any] = {}
+    for item in sets:
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in known or key in ("name", "doc"):
+            raise ValueError(f"--set {item!r}: expected kind=rate with a profile field as kind")
+        typ = str(known[key])
+        try:
+            changes[key] = (
+                value.strip().lower() in ("1", "true", "yes")
+                if "bool" in typ
+                else int(value)
+                if "int" in typ
+                else float(value)
+            )
+        except ValueError:
+            raise ValueError(f"--set {item!r}: {value!r} is not a number") from None
+    tag = ",".join(f"{k}={v}" for k, v in changes.items())
+    return dataclasses.replace(base, name=f"{base.name}[{tag}]", **changes)
+
+
+def _episode(job: tuple[str, int, Any, str, str, str]) -> Row:
     """One episode (no CSC model): (task, task_type, seed, success, gc, IA, writer, method,
     level)."""
     global _PLANNER
@@ -128,7 +161,7 @@ def _episode(job: tuple[str, int, str, str, str, str]) -> Row:
 
 
 def run(
-    profile: str,
+    profile: Any,
     seeds: list[int],
     env_name: str = "tabletop",
     workers: int = 1,
@@ -208,6 +241,12 @@ def main(argv: list[str] | None = None) -> int:
         default="complete",
         help=f"comma-separated levels, or all (default complete): {', '.join(LEVELS)}",
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KIND=RATE",
+        help="override one rate of the profile (repeatable), e.g. --set feedback_ignored=0.6",
+    )
     parser.add_argument("--env", default="tabletop")
     parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1))
     parser.add_argument("--per-task", action="store_true", help="also a row per task")
@@ -219,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         parse_faults(args.profile)
+        profile = with_overrides(args.profile, args.set)
         sets = [(s, parse_seeds(s)) for s in (args.seeds or [CALIBRATION, BENCHMARK])]
         methods = parse_list(args.methods, PAPER_METHODS, "method(s)")
         levels = parse_list(args.levels, LEVELS, "level(s)")
@@ -228,6 +268,7 @@ def main(argv: list[str] | None = None) -> int:
     console = Console(width=200)
     out: dict[str, Any] = {
         "profile": args.profile,
+        "overrides": args.set or [],
         "env": args.env,
         "methods": methods,
         "levels": levels,
@@ -236,7 +277,7 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     for lbl, seeds in sets:
         t0 = time.perf_counter()
-        rows = run(args.profile, seeds, args.env, args.workers, tuple(methods), tuple(levels))
+        rows = run(profile, seeds, args.env, args.workers, tuple(methods), tuple(levels))
         first = [r for r in rows if r[7] == methods[0] and r[8] == levels[0]]
         groups = {
             (m, lv): summarise([r for r in rows if r[7] == m and r[8] == lv])

@@ -176,7 +176,10 @@ class FaultInjector:
             >= (profile.fix_named if m.named_by(request.feedback) else profile.fix_unnamed)
         )
         kept, notes = self._partial_fix(request, profile, inherited, kept)
-        scale = 1.0 if request.attempt == 0 else profile.repair_new
+        repair = 1.0 if request.attempt == 0 else profile.repair_new
+        scale = repair  # the base kinds' factor: a repair's, raised by what is unobserved
+        if profile.unobserved_scale:
+            scale *= 1.0 + profile.unobserved_scale * mk.unobserved_objects(request)
         budget = max(0, profile.max_per_write - len(kept))
 
         def roll(kind: str) -> bool:
@@ -190,7 +193,7 @@ class FaultInjector:
                 named = mk.named_predicates(request)
                 for pred in mk.hidden_known(request):
                     rate = profile.overlooked_named if pred in named else profile.overlooked_fact
-                    hit = rng.random() < rate * scale
+                    hit = rng.random() < rate * repair  # already one roll per unknown
                     if (
                         hit
                         and len(fresh) < budget
@@ -210,7 +213,7 @@ class FaultInjector:
                 fresh.append(m)
         reading += fresh
         reading += [m for m in kept if m.kind in mk.PATH_READING_KINDS]
-        reading += self._path_readings(request, profile, reading, scale)
+        reading += self._path_readings(request, profile, reading, repair)
         result, reading = self._inner_write(request, reading)
         made: list[mk.Mistake] = list(reading)
 
@@ -222,8 +225,8 @@ class FaultInjector:
             draft = _heed_hint(draft, request)
         for m in (m for m in kept if m.code_edit in mk.CODE_EDITS):
             draft = _applied(draft, m, made)
-        draft = self._assume_unobserved(request, profile, draft, made, scale)
-        per_call = {k: r * scale for k, r in profile.per_call.items() if r > 0}
+        draft = self._assume_unobserved(request, profile, draft, made, repair)
+        per_call = {k: r * repair for k, r in profile.per_call.items() if r > 0}
         total = sum(per_call.values())
         if total > 0:
             for text in [ln.text for ln in draft.body if ln.call is not None]:
@@ -265,8 +268,15 @@ class FaultInjector:
 
     # -- write-path kinds (each its own draw: at rate 0 nothing else changes) --------------
     def _path_rng(self, request: WriteRequest, kind: str) -> random.Random:
-        """The draw for one write-path kind on this request (seed and content alone)."""
-        parts = [str(self._profile_key(request)), kind]
+        """The draw for one write-path kind on this request (seed and content alone).
+
+        ``feedback_ignored`` is drawn once per failure, not per attempt: shown the same failure
+        of the same plan again, a writer that missed its lesson misses it again (an LLM's
+        errors are correlated across retries, not fresh coin flips)."""
+        if kind == "feedback_ignored":
+            parts = [str(self._key(request)), request.feedback, kind]
+        else:
+            parts = [str(self._profile_key(request)), kind]
         digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
         return random.Random(int.from_bytes(digest[:8], "big"))
 

@@ -960,3 +960,16 @@ def false_alarm(
     best = min(w[0] for w in worries)
     _, i, call, lt = rng.choice([w for w in worries if w[0] == best])
     return f"step {i} {call} needs {lt}, but the observation does not show it"
+
+
+def unobserved_objects(request: WriteRequest) -> int:
+    """How many of the scene's objects the writer sees a hidden property of as unknown: the
+    measure of partial observability that ``unobserved_scale`` raises every rate by. It reads
+    only the request (its belief and domain), never the level's name."""
+    hidden = _hidden(request)
+    if not hidden:
+        return 0
+    cat_type = request.domain.conventions.category_type
+    names = {o.name for o in request.objects if o.type != cat_type}
+    unknown = request.belief.unknown(request.domain.universe(request.objects))
+    return len({x for a in unknown if a.predicate in hidden for x in a.args if x in names})

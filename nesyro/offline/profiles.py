@@ -154,6 +154,15 @@ class FaultProfile:
     ``critic_misses`` (a plan the critic should object to is accepted), ``critic_false_alarm``
     (a plan it would accept is objected to).
 
+    ``unobserved_scale``: what partial observability does to the writer's reading of the task —
+    each per-write reading and T_spec rate is multiplied by ``1 + unobserved_scale * n``, where
+    ``n`` counts the objects whose hidden properties the writer sees as unknown
+    (:func:`nesyro.offline.mistakes.unobserved_objects`: 0 at Complete, about 1 at Low, 2–4 at
+    High on the tabletop). A writer unsure of the scene misreads more, not only where the
+    unknown is; the factor is read off the request, never off the level's name. It does not
+    scale per-call slips, ``overlooked_fact`` (already one roll per unknown) or the write-path
+    kinds (re-planning, critique, repair). Not a probability: in [0, 20].
+
     ``heed_hint``: the writer acts on "in a dark room" (switches the light on first) unless it
     makes the ``hint_ignored`` mistake. ``first_only``: mistakes only on first attempts and a
     repair passes the clean writer through (today's float rates). ``max_per_write``: at most
@@ -187,6 +196,7 @@ class FaultProfile:
     fix_breaks_other: float = 0.0
     critic_misses: float = 0.0
     critic_false_alarm: float = 0.0
+    unobserved_scale: float = 0.0
     fix_named: float = 1.0
     fix_unnamed: float = 1.0
     repair_new: float = 0.0
@@ -198,6 +208,13 @@ class FaultProfile:
     def __post_init__(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
+            if f.name == "unobserved_scale":
+                if not 0.0 <= v <= 20.0:
+                    raise ValueError(
+                        f"fault profile {self.name!r}: unobserved_scale must be in [0, 20], "
+                        f"got {v}"
+                    )
+                continue
             if f.type in ("float", float) and not 0.0 <= v <= 1.0:
                 raise ValueError(
                     f"fault profile {self.name!r}: {f.name} must be in [0, 1], got {v}"
