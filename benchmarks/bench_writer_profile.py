@@ -1,21 +1,24 @@
 """A writer mistake profile, measured per method, task type and observability level beside the
 paper's Table 2.
 
-The ``llm`` profile (:mod:`nesyro.offline.profiles`) is calibrated so that Code as Policies at the
-Complete level of the tabletop matches the paper's CaP at Complete per task type. By default
-this script reproduces that: it runs CaP (no CSC model needed) on every tabletop task at
-Complete over the calibration seeds (1000..1039 by default, never used by the benchmark) and the
-benchmark seeds (0..9), and prints SR and GC per task type, with the paper's numbers beside
-them. ``--methods`` and ``--levels`` widen it to any of the six methods the paper compares and
-any level (NeSyRo runs without CSC, ``nesyro-no-csc``, and stands beside the paper's NeSyRo row,
-labelled as such), with the absolute error of each cell — what a fit of the write-path mistake
-kinds (issue 20) is measured by.
+The ``llm`` profile (:mod:`nesyro.offline.profiles`) is fitted so that all six methods the paper
+compares match its Complete and Low columns per task type on calibration seeds (1000..1039,
+never used by the benchmark), and then frozen; the High and Stochastic columns are predictions.
+``--report`` measures both: every method at Complete and Low on the calibration seeds
+("fitted") and at High and Stochastic on the benchmark seeds 0..9 ("predicted"), each cell with
+the paper's SR and the absolute error, and per method the mean absolute error of its fitted and
+of its predicted cells. Without ``--report`` it runs CaP (no CSC model needed) at Complete over
+the calibration and benchmark seeds, the issue-9 table; ``--methods`` and ``--levels`` widen it
+to any of the six methods and any level (NeSyRo runs without CSC, ``nesyro-no-csc``, and stands
+beside the paper's NeSyRo row, labelled as such). ``--set KIND=RATE`` tries a rate without
+editing the profile — how the fit was made.
 
-    python benchmarks/bench_writer_profile.py                 # llm profile, both seed sets
+    python benchmarks/bench_writer_profile.py --report --json fit.json   # fitted vs predicted
+    python benchmarks/bench_writer_profile.py                 # CaP at Complete, both seed sets
     python benchmarks/bench_writer_profile.py --profile mild --seeds 0-9
     python benchmarks/bench_writer_profile.py --seeds 1000-1039 --per-task
-    python benchmarks/bench_writer_profile.py --profile llm-v2 --methods llm-planner \\
-        --levels complete,low --seeds 1000-1009 --json out.json
+    python benchmarks/bench_writer_profile.py --profile llm-v1 --methods llm-planner \\
+        --levels complete,low --seeds 1000-1009 --set feedback_ignored=0.9
 """
 
 from __future__ import annotations
@@ -221,95 +224,25 @@ def cells(rows: list[Row], methods: list[str], levels: list[str]) -> dict[str, A
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument(
-        "--profile", default="llm", help="none, mild, llm, llm-v2 or a rate in [0, 1]"
-    )
-    parser.add_argument(
-        "--seeds",
-        action="append",
-        help=f"seed set(s), e.g. 0-9 (default: {CALIBRATION} and {BENCHMARK}); repeatable",
-    )
-    parser.add_argument(
-        "--methods",
-        default="cap",
-        help=f"comma-separated methods, or all (default cap): {', '.join(PAPER_METHODS)}",
-    )
-    parser.add_argument(
-        "--levels",
-        default="complete",
-        help=f"comma-separated levels, or all (default complete): {', '.join(LEVELS)}",
-    )
-    parser.add_argument(
-        "--set",
-        action="append",
-        metavar="KIND=RATE",
-        help="override one rate of the profile (repeatable), e.g. --set feedback_ignored=0.6",
-    )
-    parser.add_argument("--env", default="tabletop")
-    parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1))
-    parser.add_argument("--per-task", action="store_true", help="also a row per task")
-    parser.add_argument("--json", help="write the numbers here as JSON")
-    args = parser.parse_args(argv)
-
+def _table(
+    results: dict[str, Any],
+    out: dict[str, Any],
+    labels: list[str],
+    methods: list[str],
+    levels: list[str],
+    title: str,
+) -> Table:
+    """One row per method, level and task type; a group of columns per seed set in ``labels``."""
     from nesyro.envs.base import TASK_TYPES
-    from nesyro.offline.profiles import parse_faults
 
-    try:
-        parse_faults(args.profile)
-        profile = with_overrides(args.profile, args.set)
-        sets = [(s, parse_seeds(s)) for s in (args.seeds or [CALIBRATION, BENCHMARK])]
-        methods = parse_list(args.methods, PAPER_METHODS, "method(s)")
-        levels = parse_list(args.levels, LEVELS, "level(s)")
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    console = Console(width=200)
-    out: dict[str, Any] = {
-        "profile": args.profile,
-        "overrides": args.set or [],
-        "env": args.env,
-        "methods": methods,
-        "levels": levels,
-        "sets": {},
-    }
-    results = {}
-    for lbl, seeds in sets:
-        t0 = time.perf_counter()
-        rows = run(profile, seeds, args.env, args.workers, tuple(methods), tuple(levels))
-        first = [r for r in rows if r[7] == methods[0] and r[8] == levels[0]]
-        groups = {
-            (m, lv): summarise([r for r in rows if r[7] == m and r[8] == lv])
-            for m in methods
-            for lv in levels
-        }
-        results[lbl] = (groups, summarise(first, 0), time.perf_counter() - t0)
-        out["writer"] = rows[0][6] if rows else ""
-        out["sets"][lbl] = {
-            # the first method at the first level (CaP at Complete by default), as before
-            "by_type": summarise(first),
-            "by_task": results[lbl][1],
-            "cells": cells(rows, methods, levels),
-            "seconds": results[lbl][2],
-        }
     many = len(methods) > 1 or len(levels) > 1
-    what = (
-        f"{label(methods[0])} at {levels[0].capitalize()}"
-        if not many
-        else f"{', '.join(map(label, methods))} at {', '.join(lv.capitalize() for lv in levels)}"
-    )
-    table = Table(
-        title=f"{what} on {args.env}, writer {out.get('writer', '?')} "
-        f"(profile {args.profile}) vs the paper (Table 2)",
-        title_justify="left",
-    )
+    table = Table(title=title, title_justify="left")
     if many:
         table.add_column("method")
         table.add_column("level")
     table.add_column("task type")
     table.add_column("paper SR", justify="right")
-    for lbl, _ in sets:
+    for lbl in labels:
         table.add_column(f"SR seeds {lbl}", justify="right")
         table.add_column("Δ", justify="right")
         table.add_column("|Δ|", justify="right")
@@ -318,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
     for m in methods:
         for lv in levels:
             ref_all = paper_sr(m, lv)
-            types = [t for t in TASK_TYPES if any(t in results[lb][0][(m, lv)] for lb, _ in sets)]
+            types = [t for t in TASK_TYPES if any(t in results[lb][0][(m, lv)] for lb in labels)]
             for tt in [*types, "Total"]:
                 known = [ref_all[t] for t in types if t in ref_all]
                 ref = (
@@ -328,7 +261,7 @@ def main(argv: list[str] | None = None) -> int:
                 )
                 head = [label(m), lv.capitalize()] if many else []
                 cells_ = [*head, tt, f"{ref:.0f}" if ref is not None else "–"]
-                for lbl, _ in sets:
+                for lbl in labels:
                     by = results[lbl][0][(m, lv)]
                     if tt == "Total" and by:
                         rows_n = sum(v["n"] for v in by.values())
@@ -353,23 +286,226 @@ def main(argv: list[str] | None = None) -> int:
                         f"{s['IA']:.2f}",
                     ]
                 table.add_row(*cells_, end_section=tt == "Total")
-    console.print(table)
+    return table
+
+
+def report_summary(out: dict[str, Any]) -> dict[str, Any]:
+    """Per method: the mean absolute error of its fitted cells and of its predicted cells (over
+    levels, task types and seed sets), per seed set and method the same, and per role the mean
+    over the methods."""
+    per: dict[str, dict[str, list[float]]] = defaultdict(lambda: defaultdict(list))
+    for s in out["sets"].values():
+        role = s.get("role")
+        if role is None:
+            continue
+        for m, c in s["cells"].items():
+            for lv in c["levels"].values():
+                per[m][role] += [
+                    v["abs_error"] for v in lv["by_type"].values() if v["abs_error"] is not None
+                ]
+    by_set: dict[str, dict[str, float]] = {}
+    for lbl, s in out["sets"].items():
+        for m, c in s["cells"].items():
+            errs = [
+                v["abs_error"]
+                for lv in c["levels"].values()
+                for v in lv["by_type"].values()
+                if v["abs_error"] is not None
+            ]
+            if errs:
+                by_set.setdefault(lbl, {})[m] = sum(errs) / len(errs)
+    methods = {
+        m: {role: sum(v) / len(v) for role, v in roles.items() if v} for m, roles in per.items()
+    }
+    roles = sorted({r for v in methods.values() for r in v})
+    return {
+        "per_set_mae": by_set,
+        "per_method_mae": methods,
+        "mean_mae": {
+            r: sum(v[r] for v in methods.values() if r in v)
+            / max(1, sum(r in v for v in methods.values()))
+            for r in roles
+        },
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--profile", default="llm", help="none, mild, llm, llm-v1 or a rate in [0, 1]"
+    )
+    parser.add_argument(
+        "--seeds",
+        action="append",
+        help=f"seed set(s), e.g. 0-9 (default: {CALIBRATION} and {BENCHMARK}); repeatable",
+    )
+    parser.add_argument(
+        "--methods",
+        default=None,
+        help=f"comma-separated methods, or all (default cap; with --report all): "
+        f"{', '.join(PAPER_METHODS)}",
+    )
+    parser.add_argument(
+        "--levels",
+        default="complete",
+        help=f"comma-separated levels, or all (default complete): {', '.join(LEVELS)}",
+    )
+    parser.add_argument(
+        "--report",
+        action="store_true",
+        help=f"the fit report: the six methods (or --methods), fitted on Complete and Low over "
+        f"the calibration seeds (--fit-seeds, default {CALIBRATION}) and predicted at High "
+        f"and Stochastic on the benchmark seeds (--predict-seeds, default {BENCHMARK})",
+    )
+    parser.add_argument("--fit-seeds", default=CALIBRATION, help="--report's calibration seeds")
+    parser.add_argument(
+        "--predict-seeds",
+        action="append",
+        help=f"--report's prediction seeds (default {BENCHMARK}); repeatable: a further set of "
+        "seeds no choice was made on is a held-out check",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        metavar="KIND=RATE",
+        help="override one rate of the profile (repeatable), e.g. --set feedback_ignored=0.6",
+    )
+    parser.add_argument("--env", default="tabletop")
+    parser.add_argument("--workers", type=int, default=min(4, os.cpu_count() or 1))
+    parser.add_argument("--per-task", action="store_true", help="also a row per task")
+    parser.add_argument("--json", help="write the numbers here as JSON")
+    args = parser.parse_args(argv)
+
+    from nesyro.offline.profiles import parse_faults
+
+    try:
+        parse_faults(args.profile)
+        profile = with_overrides(args.profile, args.set)
+        if args.report:
+            methods = parse_list(args.methods or "all", PAPER_METHODS, "method(s)")
+            predict = args.predict_seeds or [BENCHMARK]
+            fit_seeds = parse_seeds(args.fit_seeds)
+            plan = [(args.fit_seeds, fit_seeds, ["complete", "low"], "fitted")]
+            for text in dict.fromkeys(predict):
+                seeds = parse_seeds(text)
+                if set(seeds) & set(fit_seeds):
+                    raise ValueError(
+                        f"--predict-seeds {text} overlaps --fit-seeds {args.fit_seeds}: a "
+                        "prediction must be measured on seeds the fit did not use"
+                    )
+                plan.append((text, seeds, ["high", "stochastic"], "predicted"))
+        else:
+            methods = parse_list(args.methods or "cap", PAPER_METHODS, "method(s)")
+            levels = parse_list(args.levels, LEVELS, "level(s)")
+            plan = [
+                (s, parse_seeds(s), levels, None) for s in (args.seeds or [CALIBRATION, BENCHMARK])
+            ]
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    console = Console(width=200)
+    out: dict[str, Any] = {
+        "profile": args.profile,
+        "overrides": args.set or [],
+        "env": args.env,
+        "methods": methods,
+        "levels": list(dict.fromkeys(lv for *_, lvs, _ in plan for lv in lvs)),
+        "sets": {},
+    }
+    results = {}
+    for lbl, seeds, lvs, role in plan:
+        t0 = time.perf_counter()
+        print(f"seeds {lbl}: {len(methods)} method(s) at {', '.join(lvs)}", file=sys.stderr)
+        rows = run(profile, seeds, args.env, args.workers, tuple(methods), tuple(lvs))
+        first = [r for r in rows if r[7] == methods[0] and r[8] == lvs[0]]
+        groups = {
+            (m, lv): summarise([r for r in rows if r[7] == m and r[8] == lv])
+            for m in methods
+            for lv in lvs
+        }
+        results[lbl] = (groups, summarise(first, 0), time.perf_counter() - t0)
+        out["writer"] = rows[0][6] if rows else ""
+        out["sets"][lbl] = {
+            "role": role,
+            "levels": lvs,
+            # the first method at the first level (CaP at Complete by default), as before
+            "by_type": summarise(first),
+            "by_task": results[lbl][1],
+            "cells": cells(rows, methods, lvs),
+            "seconds": results[lbl][2],
+        }
+    writer = f"writer {out.get('writer', '?')} (profile {args.profile})"
+    if args.report:
+        for lbl, _, lvs, role in plan:
+            console.print(
+                _table(
+                    results,
+                    out,
+                    [lbl],
+                    methods,
+                    lvs,
+                    f"{role} on {args.env}, seeds {lbl}, {writer} vs the paper (Table 2)",
+                )
+            )
+        out["summary"] = report_summary(out)
+        summ = Table(title="mean absolute error vs the paper, per method", title_justify="left")
+        labels = [lbl for lbl, *_ in plan]
+        summ.add_column("method")
+        for lbl, _, lvs, role in plan:
+            summ.add_column(f"{role} seeds {lbl} ({', '.join(lvs)})", justify="right")
+        if len(plan) > 2:
+            summ.add_column("predicted, all sets", justify="right")
+        per_set = out["summary"]["per_set_mae"]
+        for m in [*methods, "mean"]:
+            if m == "mean":
+                vals = [
+                    sum(per_set[lb].values()) / len(per_set[lb]) if per_set.get(lb) else None
+                    for lb in labels
+                ]
+                pooled = out["summary"]["mean_mae"].get("predicted")
+            else:
+                vals = [per_set.get(lb, {}).get(m) for lb in labels]
+                pooled = out["summary"]["per_method_mae"].get(m, {}).get("predicted")
+            cells_ = [f"{v:.1f}" if v is not None else "–" for v in vals]
+            if len(plan) > 2:
+                cells_.append(f"{pooled:.1f}" if pooled is not None else "–")
+            summ.add_row(label(m) if m != "mean" else "mean over methods", *cells_)
+        console.print(summ)
+    else:
+        levels = plan[0][2]
+        many = len(methods) > 1 or len(levels) > 1
+        what = (
+            f"{label(methods[0])} at {levels[0].capitalize()}"
+            if not many
+            else f"{', '.join(map(label, methods))} at "
+            f"{', '.join(lv.capitalize() for lv in levels)}"
+        )
+        console.print(
+            _table(
+                results,
+                out,
+                [lbl for lbl, *_ in plan],
+                methods,
+                levels,
+                f"{what} on {args.env}, {writer} vs the paper (Table 2)",
+            )
+        )
     console.print("|Δ| of a Total row: the mean absolute error over its task types")
     if args.per_task:
         pt = Table(
-            title=f"per task ({label(methods[0])} at {levels[0].capitalize()})",
+            title=f"per task ({label(methods[0])} at {plan[0][2][0].capitalize()})",
             title_justify="left",
         )
         pt.add_column("task")
-        for lbl, _ in sets:
+        for lbl, *_ in plan:
             pt.add_column(f"SR {lbl}", justify="right")
-        tasks = sorted({t for lb, _ in sets for t in results[lb][1]})
+        tasks = sorted({t for lb, *_ in plan for t in results[lb][1]})
         for t in tasks:
             pt.add_row(
-                t, *(f"{results[lb][1].get(t, {}).get('SR', float('nan')):.0f}" for lb, _ in sets)
+                t, *(f"{results[lb][1].get(t, {}).get('SR', float('nan')):.0f}" for lb, *_ in plan)
             )
         console.print(pt)
-    for lbl, _ in sets:
+    for lbl, *_ in plan:
         console.print(f"seeds {lbl}: {results[lbl][2]:.1f} s")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:

@@ -169,17 +169,23 @@ class FaultInjector:
             return self.writer.write(request)
         rng = random.Random(self._profile_key(request))
         inherited = self._memo.get(request.previous_code, ()) if request.attempt else ()
+        # a writer that ignores the failure feedback does not mend what it names either
+        deaf = self._ignores_feedback(request, profile)
         kept = tuple(
             m
             for m in inherited
             if rng.random()
-            >= (profile.fix_named if m.named_by(request.feedback) else profile.fix_unnamed)
+            >= (
+                profile.fix_named
+                if m.named_by(request.feedback) and not deaf
+                else profile.fix_unnamed
+            )
         )
         kept, notes = self._partial_fix(request, profile, inherited, kept)
         repair = 1.0 if request.attempt == 0 else profile.repair_new
-        scale = repair  # the base kinds' factor: a repair's, raised by what is unobserved
-        if profile.unobserved_scale:
-            scale *= 1.0 + profile.unobserved_scale * mk.unobserved_objects(request)
+        scale = repair  # the base kinds' factor: a repair's, raised if anything is unobserved
+        if profile.unobserved_scale and mk.unobserved_objects(request):
+            scale *= 1.0 + profile.unobserved_scale
         budget = max(0, profile.max_per_write - len(kept))
 
         def roll(kind: str) -> bool:
@@ -271,14 +277,30 @@ class FaultInjector:
         """The draw for one write-path kind on this request (seed and content alone).
 
         ``feedback_ignored`` is drawn once per failure, not per attempt: shown the same failure
-        of the same plan again, a writer that missed its lesson misses it again (an LLM's
-        errors are correlated across retries, not fresh coin flips)."""
+        again (the same failed call and message after the same executed prefix, from the same
+        belief) a writer that missed its lesson misses it again, whatever plan it wrote in
+        between (an LLM's errors are correlated across retries, not fresh coin flips)."""
         if kind == "feedback_ignored":
-            parts = [str(self._key(request)), request.feedback, kind]
+            parts = [
+                str(self.seed),
+                request.instruction,
+                ";".join(map(str, request.frozen)),
+                ";".join(sorted(map(str, request.belief.true))),
+                ";".join(sorted(map(str, request.belief.false))),
+                request.feedback,
+                kind,
+            ]
         else:
             parts = [str(self._profile_key(request)), kind]
         digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
         return random.Random(int.from_bytes(digest[:8], "big"))
+
+    def _ignores_feedback(self, request: WriteRequest, profile: FaultProfile) -> bool:
+        """``feedback_ignored``'s draw on a re-plan after a failed action (the same draw
+        :meth:`_path_readings` makes)."""
+        if profile.feedback_ignored <= 0 or mk.feedback_kind(request.feedback) != "execution":
+            return False
+        return self._path_rng(request, "feedback_ignored").random() < profile.feedback_ignored
 
     def _partial_fix(
         self,

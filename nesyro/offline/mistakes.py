@@ -963,9 +963,9 @@ def false_alarm(
 
 
 def unobserved_objects(request: WriteRequest) -> int:
-    """How many of the scene's objects the writer sees a hidden property of as unknown: the
-    measure of partial observability that ``unobserved_scale`` raises every rate by. It reads
-    only the request (its belief and domain), never the level's name."""
+    """How many of the scene's objects the writer sees a hidden property of as unknown (where it
+    is not 0, ``unobserved_scale`` raises the reading rates). It reads only the request (its
+    belief and domain), never the level's name."""
     hidden = _hidden(request)
     if not hidden:
         return 0

@@ -13,20 +13,24 @@ failed action (:data:`PER_REPLAN`), initial code under partial observability
 critic's review (:data:`PER_REVIEW`). Their rates depend only on what the writer (or critic)
 sees — the kind of feedback, recognised from its text, how much is unobserved, how long the
 executed history is — and never on which method asks: no profile field, and no code in
-:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm`` leave them all at 0.
+:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm-v1`` leave them all at 0.
 
-``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v2`` or a rate in [0, 1] (today's
+``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v1`` or a rate in [0, 1] (today's
 injector: one of the five original kinds in that fraction of first writes, repairs clean) —
 :func:`parse_faults`. The writer never looks at the task's id or type: what differs between
 tasks comes only from what their code and instruction offer to get wrong.
 
-The ``llm`` profile is fitted on calibration seeds 1000..1039, which the benchmark never uses
-(it runs seeds 0..9), against the world with undocumented hazards and sensing noise. CaP at
-Complete on the tabletop, SR %, ours (calibration seeds / benchmark seeds) vs the paper:
-Object Relocation 93.8 / 85 vs 90, Object Interaction 77.5 / 80 vs 75, Auxiliary
-Manipulation 77.5 / 80 vs 85, Long-Horizon 45 / 55 vs 40 (20 episodes per type on the
-benchmark seeds: a standard error of about 10 points). ``benchmarks/bench_writer_profile.py``
-reproduces the table; the clean writer (``none``) scores 100 everywhere.
+``llm`` (the default) is fitted on every write path: with ``llm-v1``'s first-write rates, the
+write-path rates (:data:`FIT`) were chosen so that all six methods of the paper's Table 2 —
+CaP, CaP w/ Lemur, CaP w/ CodeSift, LLM-Planner, AutoGen and NeSyRo (run without CSC) — match
+its Complete and Low columns per task type on the tabletop, on calibration seeds 1000..1039
+that the benchmark never uses, and then frozen; its High and Stochastic columns are
+predictions, measured on the benchmark seeds 0..9. ``benchmarks/bench_writer_profile.py
+--report`` reproduces both (the README gives the table). ``llm-v1`` is the earlier fit (issue
+9): CaP at Complete only (Object Relocation 93.8 vs 90, Object Interaction 77.5 vs 75,
+Auxiliary Manipulation 77.5 vs 85, Long-Horizon 45 vs 40, seeds 1000..1039), with every
+write-path kind at 0 — its re-planners re-plan with perfect reasoning. The clean writer
+(``none``) scores 100 everywhere.
 """
 
 from __future__ import annotations
@@ -35,8 +39,9 @@ import dataclasses
 from dataclasses import dataclass, fields
 
 __all__ = [
+    "FIT",
     "LLM",
-    "LLM_V2",
+    "LLM_V1",
     "MILD",
     "NONE",
     "PATH_KINDS",
@@ -53,9 +58,9 @@ __all__ = [
 
 #: The ``--faults`` help text, shared by ``nesyro run`` and ``nesyro bench``.
 FAULTS_HELP = (
-    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper), "
-    "llm-v2 (experimental, not yet fitted: mistakes on every write path) or a rate in [0, 1] "
-    "(the original five fault kinds on first writes)"
+    "writer mistakes: none, mild, llm (fitted on every write path to the paper's Complete and "
+    "Low columns), llm-v1 (the earlier fit: CaP at Complete only) or a rate in [0, 1] (the "
+    "original five fault kinds on first writes)"
 )
 
 PER_CALL: tuple[str, ...] = (
@@ -131,7 +136,9 @@ class FaultProfile:
 
     Re-planning after a failed action, once per re-plan each: ``feedback_ignored`` (what the
     failure revealed about the failed call's objects is forgotten: the re-plan is written from
-    the belief the failed plan was written from, for those objects), ``repeat_failed_call``
+    the belief the failed plan was written from, for those objects, and a mistake the feedback
+    names is mended only at ``fix_unnamed``, as if unnamed; drawn once per failure, so a retry
+    shown the same failure misses it again), ``repeat_failed_call``
     (the failed call is put back first), ``forgot_executed`` (an already executed call is put
     back first — only with an executed history), ``invented_object`` (a call names an object
     that is not in the scene, preferably in place of the failed call's: "the other drawer").
@@ -155,13 +162,18 @@ class FaultProfile:
     (a plan it would accept is objected to).
 
     ``unobserved_scale``: what partial observability does to the writer's reading of the task —
-    each per-write reading and T_spec rate is multiplied by ``1 + unobserved_scale * n``, where
-    ``n`` counts the objects whose hidden properties the writer sees as unknown
-    (:func:`nesyro.offline.mistakes.unobserved_objects`: 0 at Complete, about 1 at Low, 2–4 at
-    High on the tabletop). A writer unsure of the scene misreads more, not only where the
-    unknown is; the factor is read off the request, never off the level's name. It does not
-    scale per-call slips, ``overlooked_fact`` (already one roll per unknown) or the write-path
-    kinds (re-planning, critique, repair). Not a probability: in [0, 20].
+    each per-write reading and T_spec rate is multiplied by ``1 + unobserved_scale`` when any
+    object's hidden property is unknown to the writer
+    (:func:`nesyro.offline.mistakes.unobserved_objects` is not 0: never at Complete). A writer
+    unsure of the scene misreads more, not only where the unknown is; but how *many* things are
+    unknown does not make it misread the instruction more (that is what ``assumed_unobserved``,
+    one roll per unobserved object, is for): the factor does not grow with the count. (The
+    first fit made it ``1 + unobserved_scale * n``; fitted at Low, where n is about 1, it
+    predicted NeSyRo at High at 15 % against the paper's 61 %, because every reading rate was
+    multiplied 20–40 times; see ``FIT``.) It is read off the request, never off the level's
+    name, and does not scale per-call slips, ``overlooked_fact`` (already one roll per
+    unknown) or the write-path kinds (re-planning, critique, repair). Not a probability: in
+    [0, 20].
 
     ``heed_hint``: the writer acts on "in a dark room" (switches the light on first) unless it
     makes the ``hint_ignored`` mistake. ``first_only``: mistakes only on first attempts and a
@@ -279,8 +291,31 @@ MILD = FaultProfile(
     doc="A light touch: a careful model's occasional slip; repairs mostly mend them.",
 )
 
-LLM = FaultProfile(
-    "llm",
+#: The write-path rates of ``llm``, fitted by hand on calibration seeds 1000..1009 and confirmed
+#: on 1000..1039 (tabletop, no CSC, all six methods at Complete and Low: 48 cells against the
+#: paper's Table 2) with ``bench_writer_profile.py --set KIND=RATE``; then frozen. Each was
+#: moved for the cells it alone explains: ``unobserved_scale`` and ``assumed_unobserved`` for
+#: the first writes' drop from Complete to Low (CaP, Lemur, CodeSift at Low); the re-planning
+#: kinds for how little LLM-Planner and AutoGen recover after a failed action (the paper's
+#: re-planners lose about 30 points to Low, the stand-in with perfect re-planning lost 0);
+#: ``critic_misses`` and ``critic_false_alarm`` for AutoGen beside LLM-Planner; the repair
+#: kinds for Lemur and CodeSift's repair rounds.
+FIT: dict[str, float] = {
+    "unobserved_scale": 10.0,
+    "assumed_unobserved": 0.7,
+    "instruction_over_observation": 0.05,
+    "feedback_ignored": 0.9,
+    "repeat_failed_call": 0.6,
+    "forgot_executed": 0.3,
+    "invented_object": 0.2,
+    "partial_fix": 0.5,
+    "fix_breaks_other": 0.25,
+    "critic_misses": 0.7,
+    "critic_false_alarm": 0.4,
+}
+
+LLM_V1 = FaultProfile(
+    "llm-v1",
     unknown_object=0.005,
     wrong_argument=0.007,
     missing_step=0.008,
@@ -303,6 +338,7 @@ LLM = FaultProfile(
     heed_hint=True,
     first_only=False,
     doc=(
+        "The first calibration (issue 9), kept for comparison: fitted on one column only. "
         "Calibrated so that CaP at Complete on the tabletop matches the paper's CaP at Complete "
         "per task type (Table 2, last column: Relocation 90, Interaction 75, Auxiliary 85, "
         "Long-Horizon 40 % SR) within 10 points, on calibration seeds 1000..1039 — never used "
@@ -311,39 +347,44 @@ LLM = FaultProfile(
         "plan errs in a call about one time in four; the per-write reading mistakes hit one-call "
         "plans as hard. What the observation reports about a hidden property the instruction "
         "does not mention (a lock, a container's contents) is overlooked in 32 % of writes each, "
-        "one it does mention (identity, when it names a category) in 3 %. Reproduce with "
-        "benchmarks/bench_writer_profile.py."
+        "one it does mention (identity, when it names a category) in 3 %. The write-path kinds "
+        "(re-planning, observation, repair, critique) are all 0, so re-planners re-plan with "
+        "perfect reasoning. Reproduce with benchmarks/bench_writer_profile.py --profile "
+        "llm-v1."
     ),
 )
 
-LLM_V2 = dataclasses.replace(
-    LLM,
-    name="llm-v2",
-    feedback_ignored=0.35,
-    repeat_failed_call=0.2,
-    forgot_executed=0.1,
-    invented_object=0.05,
-    assumed_unobserved=0.35,
-    instruction_over_observation=0.05,
-    partial_fix=0.3,
-    fix_breaks_other=0.15,
-    critic_misses=0.3,
-    critic_false_alarm=0.1,
+LLM = dataclasses.replace(
+    LLM_V1,
+    name="llm",
+    feedback_ignored=FIT["feedback_ignored"],
+    repeat_failed_call=FIT["repeat_failed_call"],
+    forgot_executed=FIT["forgot_executed"],
+    invented_object=FIT["invented_object"],
+    assumed_unobserved=FIT["assumed_unobserved"],
+    instruction_over_observation=FIT["instruction_over_observation"],
+    partial_fix=FIT["partial_fix"],
+    fix_breaks_other=FIT["fix_breaks_other"],
+    critic_misses=FIT["critic_misses"],
+    critic_false_alarm=FIT["critic_false_alarm"],
+    unobserved_scale=FIT["unobserved_scale"],
     doc=(
-        "EXPERIMENTAL, NOT YET FITTED. The llm profile's rates plus hand-set starting rates for "
-        "the write-path kinds of issue 20 (re-planning after a failed action, code under "
-        "partial observability, repair, critique), so that they can be exercised and measured; "
-        "the fit on the paper's Complete and Low columns (calibration seeds 1000..1039, never "
-        "the benchmark's 0..9) is later work, and no number in the README comes from this "
-        "profile."
+        "Fitted on every write path (issue 20): llm-v1's rates for first writes, plus rates "
+        "for the mistakes of code under partial observability, re-planning after a failed "
+        "action, repair and critique, fitted so that the six rows of the paper's Table 2 "
+        "match its Complete and Low columns per task type, on calibration seeds 1000..1039 — "
+        "never used by the benchmark (seeds 0..9) — and then frozen; the High and Stochastic "
+        "columns are predictions, measured on the benchmark seeds. Reproduce with "
+        "benchmarks/bench_writer_profile.py --report."
     ),
 )
+"""The default writer profile: see ``FIT`` for how each write-path rate was chosen."""
 
-PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V2)}
+PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V1)}
 
 
 def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
-    """A profile's name (``none``/``mild``/``llm``/``llm-v2``) -> that profile; a number (or
+    """A profile's name (``none``/``mild``/``llm``/``llm-v1``) -> that profile; a number (or
     numeric text) in [0, 1] -> the float (today's injector); anything else is refused with one
     line."""
     if isinstance(value, FaultProfile):

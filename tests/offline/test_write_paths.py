@@ -26,8 +26,9 @@ from nesyro.llm.backends import make_writer
 from nesyro.offline import mistakes as mk
 from nesyro.offline.faults import FaultInjector, FaultyCritic
 from nesyro.offline.profiles import (
+    FIT,
     LLM,
-    LLM_V2,
+    LLM_V1,
     MILD,
     NONE,
     PATH_KINDS,
@@ -110,15 +111,19 @@ def first_write(planner: FastDownward, offline: OfflineWriter, task: str, level:
 
 # -- the profiles ------------------------------------------------------------------------
 def test_shipped_profiles_leave_the_path_kinds_at_zero(planner: FastDownward) -> None:
-    for p in (NONE, MILD, LLM):
+    for p in (NONE, MILD, LLM_V1):
         assert not any(p.per_path.values()), p.name
-    assert set(LLM_V2.per_path) == set(PATH_KINDS) and all(LLM_V2.per_path.values())
-    assert parse_faults("llm-v2") is LLM_V2 is PROFILES["llm-v2"]
-    assert "NOT YET FITTED" in LLM_V2.doc.upper()
-    assert {k: LLM_V2.rate(k) for k in (*PER_CALL, *PER_WRITE)} == {
-        k: LLM.rate(k) for k in (*PER_CALL, *PER_WRITE)
+    assert set(LLM.per_path) == set(PATH_KINDS) and all(LLM.per_path.values())
+    assert parse_faults("llm") is LLM is PROFILES["llm"]
+    assert parse_faults("llm-v1") is LLM_V1 is PROFILES["llm-v1"]
+    assert "1000..1039" in LLM.doc and "0..9" in LLM.doc and "--report" in LLM.doc
+    assert {k: LLM.rate(k) for k in (*PER_CALL, *PER_WRITE)} == {
+        k: LLM_V1.rate(k) for k in (*PER_CALL, *PER_WRITE)
     }
-    assert make_writer("offline", planner=planner, fault_rate="llm-v2").name == "offline+llm-v2"
+    assert {k: LLM.rate(k) for k in PATH_KINDS} == {k: FIT[k] for k in PATH_KINDS}
+    assert LLM.unobserved_scale == FIT["unobserved_scale"] and not LLM_V1.unobserved_scale
+    assert make_writer("offline", planner=planner, fault_rate="llm-v1").name == "offline+llm-v1"
+    assert make_writer("offline", planner=planner, fault_rate="llm").name == "offline+llm"
     with pytest.raises(ValueError, match="must be in"):
         FaultProfile("bad", partial_fix=1.5)
 
@@ -127,18 +132,18 @@ def test_a_path_kind_that_cannot_apply_changes_nothing(
     offline: OfflineWriter, planner: FastDownward
 ) -> None:
     """Each path kind has a draw of its own: where its path is not taken (a first write at
-    Complete: no failure, nothing inherited, nothing unobserved), llm plus that kind at rate 1
+    Complete: no failure, nothing inherited, nothing unobserved), llm-v1 plus that kind at rate 1
     writes exactly what llm writes."""
     reqs = [
         first_write(planner, offline, t, "complete", s)
         for t in ("relocation-tomatoes", "longhorizon-dice")
         for s in (1000, 1001)
     ]
-    want = [FaultInjector(offline, seed=7, profile=LLM).write(r).code for r in reqs]
+    want = [FaultInjector(offline, seed=7, profile=LLM_V1).write(r).code for r in reqs]
     for kind in PATH_KINDS:
         if kind == "instruction_over_observation":  # reads what is observed: applies here
             continue
-        hot = dataclasses.replace(LLM, **{kind: 1.0})
+        hot = dataclasses.replace(LLM_V1, **{kind: 1.0})
         got = [FaultInjector(offline, seed=7, profile=hot).write(r).code for r in reqs]
         assert got == want, kind
 
@@ -364,7 +369,7 @@ def test_critic_misses_and_false_alarms(offline: OfflineWriter, planner: FastDow
         "critic_false_alarm"
     )
     # rates at 0: the critic is the symbolic one itself
-    assert FaultInjector(offline, profile=LLM).wrap_critic(base) is base
+    assert FaultInjector(offline, profile=LLM_V1).wrap_critic(base) is base
 
 
 def test_autogen_reviews_with_the_writers_critic(
@@ -384,7 +389,7 @@ def test_autogen_reviews_with_the_writers_critic(
 
 
 # -- no rate by method -------------------------------------------------------------------
-HOT = dataclasses.replace(LLM_V2, name="hot", **dict.fromkeys(PATH_KINDS, 0.5))
+HOT = dataclasses.replace(LLM, name="hot", **dict.fromkeys(PATH_KINDS, 0.5))
 
 
 @pytest.mark.parametrize(
@@ -490,7 +495,7 @@ def test_no_rate_is_keyed_by_a_method() -> None:
         assert not [f.name for f in dataclasses.fields(cls) if "method" in f.name]
     assert list(inspect.signature(FaultProfile.rate).parameters) == ["self", "kind"]
     for kind in PATH_KINDS:
-        assert LLM_V2.rate(kind) == getattr(LLM_V2, kind)
+        assert LLM.rate(kind) == getattr(LLM, kind)
 
 
 # -- the bench script ----------------------------------------------------------------------
@@ -500,9 +505,9 @@ def test_bench_script_compares_methods_and_levels(tmp_path: Path) -> None:
 
     out = tmp_path / "r.json"
     args = ["--methods", "llm-planner,nesyro-no-csc", "--levels", "low", "--seeds", "1000"]
-    assert bwp.main([*args, "--workers", "1", "--profile", "llm-v2", "--json", str(out)]) == 0
+    assert bwp.main([*args, "--workers", "1", "--profile", "llm", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["writer"] == "offline+llm-v2" and data["methods"] == [
+    assert data["writer"] == "offline+llm" and data["methods"] == [
         "llm-planner",
         "nesyro-no-csc",
     ]
@@ -533,3 +538,80 @@ def test_truth_is_what_feedback_ignored_restores() -> None:
     now = Belief(frozenset({a, b}), frozenset(), frozenset({"broken"}))
     back = mk.set_values(now, [(a, Truth.UNKNOWN), (b, Truth.FALSE)])
     assert back.value(a) is Truth.UNKNOWN and back.value(b) is Truth.FALSE
+
+
+# -- what partial observability does to every reading, and correlated re-plans ------------
+def test_unobserved_scale_raises_reading_rates_only_where_something_is_unknown(
+    offline: OfflineWriter, planner: FastDownward
+) -> None:
+    """``unobserved_scale`` multiplies a per-write reading rate by ``1 + scale`` where anything
+    is unobserved: nothing changes at Complete; at Low the same small rate misreads far more
+    often."""
+    base = only("spec_missing_atom", 0.04)
+    scaled = dataclasses.replace(base, name="scaled", unobserved_scale=20.0)
+    for seed in range(1000, 1004):
+        req = first_write(planner, offline, "relocation-tomatoes", "complete", seed)
+        assert mk.unobserved_objects(req) == 0
+        a = FaultInjector(offline, seed=seed, profile=base)
+        b = FaultInjector(offline, seed=seed, profile=scaled)
+        assert a.write(req).spec_json == b.write(req).spec_json
+    hits = {"base": 0, "scaled": 0}
+    n = 0
+    for task in ("relocation-tomatoes", "interaction-one", "longhorizon-die"):
+        for seed in range(1000, 1006):
+            req = first_write(planner, offline, task, "low", seed)
+            if not mk.unobserved_objects(req):
+                continue
+            n += 1
+            for name, prof in (("base", base), ("scaled", scaled)):
+                f = FaultInjector(offline, seed=seed, profile=prof)
+                f.write(req)
+                hits[name] += any(r.kind == "spec_missing_atom" for r in f.last_records)
+    assert n >= 6
+    assert hits["scaled"] >= n // 2 and hits["base"] <= 3  # 0.84 vs 0.04 a write
+    with pytest.raises(ValueError, match="unobserved_scale must be in"):
+        dataclasses.replace(base, unobserved_scale=21.0)
+
+
+def test_feedback_ignored_is_drawn_once_per_failure(
+    offline: OfflineWriter, replans: list[list[WriteRequest]]
+) -> None:
+    """Shown the same failure of the same plan again (a later attempt), a writer that missed
+    the lesson misses it again; another kind is drawn afresh per attempt."""
+    prof = only("feedback_ignored", 0.5)
+    outcomes = []
+    for reqs in replans:
+        req = reqs[1]
+        again = dataclasses.replace(req, attempt=req.attempt + 1)
+        f = FaultInjector(offline, seed=3, profile=prof)
+        g = FaultInjector(offline, seed=3, profile=prof)
+        f.write(req)
+        g.write(again)
+        first, second = [r.kind for r in f.last_records], [r.kind for r in g.last_records]
+        assert ("feedback_ignored" in first) == ("feedback_ignored" in second)
+        outcomes.append("feedback_ignored" in first)
+        inj = FaultInjector(offline, seed=3, profile=prof)
+        assert inj._path_rng(req, "feedback_ignored").random() == (
+            inj._path_rng(again, "feedback_ignored").random()
+        )
+        assert inj._path_rng(req, "repeat_failed_call").random() != (
+            inj._path_rng(again, "repeat_failed_call").random()
+        )
+    assert len(outcomes) >= 3
+
+
+def test_bench_script_set_overrides_a_rate() -> None:
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
+    import bench_writer_profile as bwp
+
+    p = bwp.with_overrides("llm", ["feedback_ignored=0.7", "unobserved_scale=4", "max_per_write=2"])
+    assert p.feedback_ignored == 0.7 and p.unobserved_scale == 4.0 and p.max_per_write == 2
+    assert p.name.startswith("llm[") and p.misread_count == LLM_V1.misread_count
+    assert bwp.with_overrides("llm", None) == "llm"
+    for bad in (["nope=1"], ["feedback_ignored"], ["feedback_ignored=x"], ["name=y"]):
+        with pytest.raises(ValueError, match="--set"):
+            bwp.with_overrides("llm", bad)
+    with pytest.raises(ValueError, match="needs a named profile"):
+        bwp.with_overrides("0.3", ["feedback_ignored=0.1"])
+    with pytest.raises(ValueError, match="must be in"):
+        bwp.with_overrides("llm", ["feedback_ignored=1.5"])
