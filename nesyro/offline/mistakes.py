@@ -771,7 +771,9 @@ def unobserved_swaps(draft: Draft, request: WriteRequest) -> list[tuple[int, str
     """``(line, old, new)``: the plan's object ``old`` could be swapped, from body line ``line``
     on, for ``new`` — an object of its type, sharing its look, that no call uses, the feedback
     does not name, with a hidden property unknown — and the plan still runs on the naive belief.
-    """
+    An object the request names by its own name (a probe's "find out whether
+    locked(drawer_top)", an instruction that says ``drawer_top``) is not interchangeable: it is
+    never swapped."""
     hidden = _hidden(request)
     belief = request.belief
     unknown = belief.unknown(request.domain.universe(request.objects))
@@ -781,6 +783,8 @@ def unobserved_swaps(draft: Draft, request: WriteRequest) -> list[tuple[int, str
     used = {a for c in draft.frozen for a in c.args}
     used |= {a for ln in draft.body if ln.call for a in ln.call.args}
     feedback = request.feedback.lower()
+    asked = f"{request.instruction} {request.goal_hint!r}"
+    named = {o for o in types if re.search(rf"\b{re.escape(o)}\b", asked)}
     calls = [ln.call for ln in draft.body if ln.call is not None]
     base = _steps_failing(request, (*draft.frozen, *calls))
     out: list[tuple[int, str, str]] = []
@@ -789,7 +793,7 @@ def unobserved_swaps(draft: Draft, request: WriteRequest) -> list[tuple[int, str
         if ln.call is None:
             continue
         for old in ln.call.args:
-            if old not in types or types[old] == cat_type or old in tried:
+            if old not in types or types[old] == cat_type or old in tried or old in named:
                 continue
             tried.add(old)
             look = _look_alikes(request, old)

@@ -13,23 +13,22 @@ failed action (:data:`PER_REPLAN`), initial code under partial observability
 critic's review (:data:`PER_REVIEW`). Their rates depend only on what the writer (or critic)
 sees — the kind of feedback, recognised from its text, how much is unobserved, how long the
 executed history is — and never on which method asks: no profile field, and no code in
-:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm-v1`` leave them all at 0.
+:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm`` leave them all at 0.
 
-``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v1`` or a rate in [0, 1] (today's
+``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v2`` or a rate in [0, 1] (today's
 injector: one of the five original kinds in that fraction of first writes, repairs clean) —
 :func:`parse_faults`. The writer never looks at the task's id or type: what differs between
 tasks comes only from what their code and instruction offer to get wrong.
 
-``llm`` (the default) is fitted on every write path: with ``llm-v1``'s first-write rates, the
-write-path rates (:data:`FIT`) were chosen so that all six methods of the paper's Table 2 —
-CaP, CaP w/ Lemur, CaP w/ CodeSift, LLM-Planner, AutoGen and NeSyRo (run without CSC) — match
-its Complete and Low columns per task type on the tabletop, on calibration seeds 1000..1039
-that the benchmark never uses, and then frozen; its High and Stochastic columns are
-predictions, measured on the benchmark seeds 0..9. ``benchmarks/bench_writer_profile.py
---report`` reproduces both (the README gives the table). ``llm-v1`` is the earlier fit (issue
-9): CaP at Complete only (Object Relocation 93.8 vs 90, Object Interaction 77.5 vs 75,
-Auxiliary Manipulation 77.5 vs 85, Long-Horizon 45 vs 40, seeds 1000..1039), with every
-write-path kind at 0 — its re-planners re-plan with perfect reasoning. The clean writer
+``llm`` (the default) is the issue-9 fit: CaP at Complete only (Object Relocation 93.8 vs 90,
+Object Interaction 77.5 vs 75, Auxiliary Manipulation 77.5 vs 85, Long-Horizon 45 vs 40, SR %
+on calibration seeds 1000..1039, which the benchmark never uses), with every write-path kind at
+0 — its re-planners re-plan with perfect reasoning. ``llm-v2`` is the fit on every write path
+in progress (issue 20): with ``llm``'s first-write rates, the write-path rates (:data:`FIT`)
+were chosen so that the six rows of the paper's Table 2 match its Complete and Low columns per
+task type on the tabletop, on seeds 1000..1039; the High and Stochastic columns are its
+predictions, measured on seeds 0..9 and 2000..2009 (``benchmarks/bench_writer_profile.py
+--report --profile llm-v2``). They do not hold yet, so it is not the default. The clean writer
 (``none``) scores 100 everywhere.
 """
 
@@ -41,7 +40,7 @@ from dataclasses import dataclass, fields
 __all__ = [
     "FIT",
     "LLM",
-    "LLM_V1",
+    "LLM_V2",
     "MILD",
     "NONE",
     "PATH_KINDS",
@@ -58,9 +57,10 @@ __all__ = [
 
 #: The ``--faults`` help text, shared by ``nesyro run`` and ``nesyro bench``.
 FAULTS_HELP = (
-    "writer mistakes: none, mild, llm (fitted on every write path to the paper's Complete and "
-    "Low columns), llm-v1 (the earlier fit: CaP at Complete only) or a rate in [0, 1] (the "
-    "original five fault kinds on first writes)"
+    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper), "
+    "llm-v2 (fitted on every write path to the paper's Complete and Low columns; its High "
+    "predictions do not hold yet) or a rate in [0, 1] (the original five fault kinds on first "
+    "writes)"
 )
 
 PER_CALL: tuple[str, ...] = (
@@ -291,15 +291,16 @@ MILD = FaultProfile(
     doc="A light touch: a careful model's occasional slip; repairs mostly mend them.",
 )
 
-#: The write-path rates of ``llm``, fitted by hand on calibration seeds 1000..1009 and confirmed
-#: on 1000..1039 (tabletop, no CSC, all six methods at Complete and Low: 48 cells against the
-#: paper's Table 2) with ``bench_writer_profile.py --set KIND=RATE``; then frozen. Each was
+#: The write-path rates of ``llm-v2``, fitted by hand on calibration seeds 1000..1009 and
+#: measured on 1000..1039 (tabletop, no CSC, all six methods at Complete and Low: 48 cells
+#: against the paper's Table 2) with ``bench_writer_profile.py --set KIND=RATE``. Each was
 #: moved for the cells it alone explains: ``unobserved_scale`` and ``assumed_unobserved`` for
 #: the first writes' drop from Complete to Low (CaP, Lemur, CodeSift at Low); the re-planning
 #: kinds for how little LLM-Planner and AutoGen recover after a failed action (the paper's
 #: re-planners lose about 30 points to Low, the stand-in with perfect re-planning lost 0);
 #: ``critic_misses`` and ``critic_false_alarm`` for AutoGen beside LLM-Planner; the repair
-#: kinds for Lemur and CodeSift's repair rounds.
+#: kinds for Lemur and CodeSift's repair rounds. Not frozen yet: its High predictions fail
+#: (README).
 FIT: dict[str, float] = {
     "unobserved_scale": 10.0,
     "assumed_unobserved": 0.7,
@@ -314,8 +315,8 @@ FIT: dict[str, float] = {
     "critic_false_alarm": 0.4,
 }
 
-LLM_V1 = FaultProfile(
-    "llm-v1",
+LLM = FaultProfile(
+    "llm",
     unknown_object=0.005,
     wrong_argument=0.007,
     missing_step=0.008,
@@ -338,7 +339,6 @@ LLM_V1 = FaultProfile(
     heed_hint=True,
     first_only=False,
     doc=(
-        "The first calibration (issue 9), kept for comparison: fitted on one column only. "
         "Calibrated so that CaP at Complete on the tabletop matches the paper's CaP at Complete "
         "per task type (Table 2, last column: Relocation 90, Interaction 75, Auxiliary 85, "
         "Long-Horizon 40 % SR) within 10 points, on calibration seeds 1000..1039 — never used "
@@ -349,14 +349,13 @@ LLM_V1 = FaultProfile(
         "does not mention (a lock, a container's contents) is overlooked in 32 % of writes each, "
         "one it does mention (identity, when it names a category) in 3 %. The write-path kinds "
         "(re-planning, observation, repair, critique) are all 0, so re-planners re-plan with "
-        "perfect reasoning. Reproduce with benchmarks/bench_writer_profile.py --profile "
-        "llm-v1."
+        "perfect reasoning (see llm-v2). Reproduce with benchmarks/bench_writer_profile.py."
     ),
 )
 
-LLM = dataclasses.replace(
-    LLM_V1,
-    name="llm",
+LLM_V2 = dataclasses.replace(
+    LLM,
+    name="llm-v2",
     feedback_ignored=FIT["feedback_ignored"],
     repeat_failed_call=FIT["repeat_failed_call"],
     forgot_executed=FIT["forgot_executed"],
@@ -369,22 +368,25 @@ LLM = dataclasses.replace(
     critic_false_alarm=FIT["critic_false_alarm"],
     unobserved_scale=FIT["unobserved_scale"],
     doc=(
-        "Fitted on every write path (issue 20): llm-v1's rates for first writes, plus rates "
+        "NOT THE DEFAULT: ITS PREDICTIONS DO NOT YET HOLD. Fitted on every write path (issue "
+        "20): llm's rates for first writes, plus rates "
         "for the mistakes of code under partial observability, re-planning after a failed "
         "action, repair and critique, fitted so that the six rows of the paper's Table 2 "
         "match its Complete and Low columns per task type, on calibration seeds 1000..1039 — "
-        "never used by the benchmark (seeds 0..9) — and then frozen; the High and Stochastic "
-        "columns are predictions, measured on the benchmark seeds. Reproduce with "
-        "benchmarks/bench_writer_profile.py --report."
+        "never used by the benchmark (seeds 0..9); the High and Stochastic columns are "
+        "predictions, measured on the benchmark seeds. Measured: fitted mean absolute error "
+        "9.4 points, predicted 20.2 (NeSyRo at High 24 against the paper's 61), so it does "
+        "not replace llm yet (README, 'The writer fitted on every write path'). Reproduce "
+        "with benchmarks/bench_writer_profile.py --report --profile llm-v2."
     ),
 )
-"""The default writer profile: see ``FIT`` for how each write-path rate was chosen."""
+"""The write-path fit in progress: see ``FIT`` for how each rate was chosen."""
 
-PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V1)}
+PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V2)}
 
 
 def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
-    """A profile's name (``none``/``mild``/``llm``/``llm-v1``) -> that profile; a number (or
+    """A profile's name (``none``/``mild``/``llm``/``llm-v2``) -> that profile; a number (or
     numeric text) in [0, 1] -> the float (today's injector); anything else is refused with one
     line."""
     if isinstance(value, FaultProfile):

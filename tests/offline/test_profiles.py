@@ -71,7 +71,7 @@ def test_parse_faults() -> None:
         with pytest.raises(ValueError) as e:
             parse_faults(bad)
         assert str(e.value) == (
-            f"unknown fault profile {bad!r}; choose none, mild, llm, llm-v1 or a rate in [0, 1]"
+            f"unknown fault profile {bad!r}; choose none, mild, llm, llm-v2 or a rate in [0, 1]"
         )
         assert "\n" not in str(e.value)
 
@@ -111,7 +111,7 @@ def test_bench_refuses_a_bad_profile_in_one_line(tmp_path: Path) -> None:
     assert res.exit_code == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert lines == [
-        "error: unknown fault profile 'x'; choose none, mild, llm, llm-v1 or a rate in [0, 1]"
+        "error: unknown fault profile 'x'; choose none, mild, llm, llm-v2 or a rate in [0, 1]"
     ]
 
 
