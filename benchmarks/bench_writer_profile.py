@@ -54,17 +54,10 @@ Row = tuple[str, str, int, bool, float, int, str, str, str]
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``0-9``, ``1000-1039``, ``1,2,5`` or a mix: ``0-4,7``."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        if not part:
-            continue
-        lo, sep, hi = part.partition("-")
-        out.extend(range(int(lo), int(hi) + 1) if sep else [int(lo)])
-    if not out:
-        raise ValueError(f"no seeds in {text!r}")
-    return out
+    """``0-9``, ``1000-1039``, ``1,2,5`` or a mix: ``0-4,7`` (the sweep's own parser)."""
+    from nesyro.bench.suite import parse_seeds as parse
+
+    return list(parse(text))
 
 
 def _paper_table() -> dict[str, Any]:

@@ -40,6 +40,13 @@ def bench_cmd(
         str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")
     ] = "all",
     trials: Annotated[int, typer.Option(help="seeds per cell: 0 .. trials-1")] = 10,
+    seeds: Annotated[
+        str | None,
+        typer.Option(
+            help="the seeds to run instead, e.g. 1000-1039 or 0-4,7 (overrides --trials); the "
+            "README's tables use 0..9, calibration used seeds from 1000 on"
+        ),
+    ] = None,
     db: Annotated[str, typer.Option(help="SQLite results file (resumed if it exists)")] = (
         "results.sqlite"
     ),
@@ -82,7 +89,7 @@ def bench_cmd(
     """Run a resumable sweep: every method on the same seeded episodes, stored in SQLite."""
     from nesyro.bench.runner import run_sweep
     from nesyro.bench.store import StoreError
-    from nesyro.bench.suite import grid, parse_methods
+    from nesyro.bench.suite import grid, parse_methods, parse_seeds
 
     if executor not in EXECUTORS:
         _fail(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
@@ -97,7 +104,8 @@ def bench_cmd(
     if not 0.0 <= noise < 1.0:
         _fail(f"--noise must be in [0, 1), got {noise}")
     try:
-        keys = grid(env, parse_methods(methods), levels, trials, tasks, noise)
+        chosen = parse_seeds(seeds) if seeds is not None else None
+        keys = grid(env, parse_methods(methods), levels, trials, tasks, noise, chosen)
     except ValueError as e:
         _fail(str(e))
         return

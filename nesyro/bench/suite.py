@@ -77,6 +77,29 @@ def task_ids(env: str, tasks: str | Iterable[str] | None = None) -> tuple[str, .
     return tuple(t for t in every if t in names)
 
 
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """``0-9``, ``1000-1039``, ``1,2,5`` or a mix (``0-4,7``): the seeds in the order given,
+    each once (ValueError in one line otherwise)."""
+    out: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if not part:
+            continue
+        lo, sep, hi = part.partition("-")
+        try:
+            first, last = int(lo), int(hi) if sep else int(lo)
+        except ValueError:
+            raise ValueError(
+                f"seeds {text!r}: {part!r} is not a seed or a range; write e.g. 0-9 or 1000,1003"
+            ) from None
+        if first < 0 or last < first:
+            raise ValueError(f"seeds {text!r}: {part!r} is not an increasing range of seeds ≥ 0")
+        out.extend(range(first, last + 1))
+    if not out:
+        raise ValueError(f"no seeds in {text!r}; write e.g. 0-9 or 1000-1039")
+    return tuple(dict.fromkeys(out))
+
+
 def grid(
     env: str,
     methods: Sequence[str],
@@ -84,19 +107,22 @@ def grid(
     trials: int = 10,
     tasks: Sequence[str] | str | None = None,
     noise: float = 0.0,
+    seeds: Sequence[int] | None = None,
 ) -> list[EpisodeKey]:
-    """Tasks × levels × seeds 0..trials-1, identical for every method.
+    """Tasks × levels × seeds (``seeds``, or 0..trials-1), identical for every method.
 
     Seeds are the outer loop and methods the inner one, so a sweep stopped half way has run
     comparable episodes for every method rather than all of one method.
     """
-    if trials < 1:
+    if seeds is None and trials < 1:
         raise ValueError(f"trials must be at least 1, got {trials}")
+    if seeds is not None and (not seeds or any(x < 0 for x in seeds)):
+        raise ValueError(f"seeds must be a non-empty list of seeds ≥ 0, got {list(seeds)}")
     lvls = parse_levels(levels)
     ids = task_ids(env, tasks)
     return [
         EpisodeKey(m, env, t, lv, seed, float(noise))
-        for seed in range(trials)
+        for seed in (dict.fromkeys(seeds) if seeds is not None else range(trials))
         for t in ids
         for lv in lvls
         for m in dict.fromkeys(methods)

@@ -260,6 +260,13 @@ def test_bench_then_report_commands_end_to_end(tmp_path: Path) -> None:
     assert "2 episodes run, 0 already" in res.stdout
     res = CliRunner().invoke(_app(), args)
     assert "0 episodes run, 2 already" in res.stdout
+    other = [*args, "--seeds", "1000"]  # the same cells on seed 1000 instead of 0
+    res = CliRunner().invoke(_app(), other)
+    assert res.exit_code == 0 and "2 episodes run, 0 already" in res.stdout, res.output
+    with Store(db, readonly=True) as store:
+        assert sorted({r["seed"] for r in store.rows()}) == [0, 1000]
+    res = CliRunner().invoke(_app(), [*args, "--seeds", "9-3"])
+    assert res.exit_code == 2 and "increasing range" in res.stderr
     res = CliRunner().invoke(_app(), ["report", str(db), "--out", str(out)])
     assert res.exit_code == 0, res.output
     md = (out / "report.md").read_text()

@@ -16,7 +16,14 @@ from nesyro.bench.store import (
     comparable,
     rows_from,
 )
-from nesyro.bench.suite import EpisodeKey, available_methods, grid, parse_levels, parse_methods
+from nesyro.bench.suite import (
+    EpisodeKey,
+    available_methods,
+    grid,
+    parse_levels,
+    parse_methods,
+    parse_seeds,
+)
 from nesyro.envs.base import TASK_TYPES
 
 
@@ -36,6 +43,18 @@ def test_grid_gives_every_method_the_same_seeded_episodes() -> None:
     assert {(k.task, k.level) for k in sub} == {
         (t, lv) for t in ("interaction-one", "interaction-two") for lv in ("high", "complete")
     }
+
+
+def test_grid_runs_the_seeds_asked_for() -> None:
+    """``--seeds``: any seed set, not only 0..trials-1 (calibration used seeds from 1000 on)."""
+    assert parse_seeds("1000-1002, 7,1001") == (1000, 1001, 1002, 7)
+    keys = grid("tabletop", ["cap"], "high", 10, "interaction-one", seeds=parse_seeds("2000-2002"))
+    assert [k.seed for k in keys] == [2000, 2001, 2002]  # trials is overridden
+    for bad in ("", "a-b", "5-3", "-1", "1,,x"):
+        with pytest.raises(ValueError, match="seed"):
+            parse_seeds(bad)
+    with pytest.raises(ValueError, match="non-empty"):
+        grid("tabletop", ["cap"], "high", 1, seeds=())
 
 
 def test_grid_rejects_unknown_names() -> None:
