@@ -77,13 +77,17 @@ def envs_cmd(
         print(json.dumps({"environments": data, "levels": levels}, indent=2))
         return
     for env_data in data:
-        title = f"{env_data['env']} ({env_data.get('domain', '?')}) — {env_data['description']}"
-        table = Table(title=title, title_justify="left")
+        if "domain" not in env_data:  # unavailable: its install hint, and no empty table
+            out.print(f"{escape(env_data['env'])} — {escape(env_data['description'])}")
+            continue
+        title = f"{env_data['env']} ({env_data['domain']}) — {env_data['description']}"
+        table = Table(title=escape(title), title_justify="left")
         for col in ("task type", "id", "instruction", "probe target"):
             table.add_column(col)
         order = {t: i for i, t in enumerate(TASK_TYPES)}
         for t in sorted(env_data["tasks"], key=lambda t: order.get(t["type"], 99)):
-            table.add_row(t["type"], t["id"], t["instruction"], t["probe_target"])
+            keys = ("type", "id", "instruction", "probe_target")
+            table.add_row(*(escape(str(t[k] or "")) for k in keys))
         out.print(table)
     out.print(f"observability levels: {', '.join(levels)}")
 

@@ -260,3 +260,25 @@ def test_run_without_a_task_uses_the_environments_own_task() -> None:
     res = run("run", "--env", "babyai-gotolocal", "--seed", "0", "--csc", "none", "--quiet")
     assert res.returncode == 0, res.stderr[-500:]
     assert "unknown task" not in res.stderr
+
+
+def test_envs_prints_an_unavailable_envs_install_hint_whole(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Rich markup must not eat ``[minigrid]`` from the hint, and an environment that cannot be
+    made gets its one line, not an empty task table."""
+    import nesyro.cli as cli
+
+    real = cli.make
+
+    def make(name: str) -> Any:
+        if name == "tabletop":
+            raise ValueError('needs an extra: pip install "nesyro[minigrid]"')
+        return real(name)
+
+    monkeypatch.setattr(cli, "make", make)
+    cli.envs_cmd(as_json=False)
+    text = capsys.readouterr().out
+    assert 'tabletop — unavailable: needs an extra: pip install "nesyro[minigrid]"' in text
+    assert not [ln for ln in text.splitlines() if ln.startswith("tabletop (")]  # no table
+    assert "realworld (household)" in text and "Long-Horizon" in text
