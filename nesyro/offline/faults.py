@@ -219,7 +219,7 @@ class FaultInjector:
                 fresh.append(m)
         reading += fresh
         reading += [m for m in kept if m.kind in mk.PATH_READING_KINDS]
-        reading += self._path_readings(request, profile, reading, repair)
+        reading += self._path_readings(request, profile, reading, repair, deaf)
         result, reading = self._inner_write(request, reading)
         made: list[mk.Mistake] = list(reading)
 
@@ -281,23 +281,14 @@ class FaultInjector:
         belief) a writer that missed its lesson misses it again, whatever plan it wrote in
         between (an LLM's errors are correlated across retries, not fresh coin flips)."""
         if kind == "feedback_ignored":
-            parts = [
-                str(self.seed),
-                request.instruction,
-                ";".join(map(str, request.frozen)),
-                ";".join(sorted(map(str, request.belief.true))),
-                ";".join(sorted(map(str, request.belief.false))),
-                request.feedback,
-                kind,
-            ]
+            parts = [*self._situation(request), request.feedback, kind]
         else:
             parts = [str(self._profile_key(request)), kind]
-        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
-        return random.Random(int.from_bytes(digest[:8], "big"))
+        return random.Random(_digest(parts))
 
     def _ignores_feedback(self, request: WriteRequest, profile: FaultProfile) -> bool:
-        """``feedback_ignored``'s draw on a re-plan after a failed action (the same draw
-        :meth:`_path_readings` makes)."""
+        """``feedback_ignored``'s draw on a re-plan after a failed action: made once per
+        write, it decides both what is forgotten and what is left unmended."""
         if profile.feedback_ignored <= 0 or mk.feedback_kind(request.feedback) != "execution":
             return False
         return self._path_rng(request, "feedback_ignored").random() < profile.feedback_ignored
@@ -331,23 +322,20 @@ class FaultInjector:
         profile: FaultProfile,
         reading: Sequence[mk.Mistake],
         scale: float,
+        deaf: bool,
     ) -> list[mk.Mistake]:
-        """``feedback_ignored`` (a re-plan after a failed action) and
-        ``instruction_over_observation`` (any write; at ``repair_new`` in a repair)."""
+        """``feedback_ignored`` (``deaf``: :meth:`_ignores_feedback`'s draw on a re-plan after a
+        failed action) and ``instruction_over_observation`` (any write; at ``repair_new`` in a
+        repair)."""
         out: list[mk.Mistake] = []
         have = {m.kind for m in reading}
-        replan = mk.feedback_kind(request.feedback) == "execution"
-        draws = (
-            ("feedback_ignored", profile.feedback_ignored if replan else 0.0),
-            ("instruction_over_observation", profile.instruction_over_observation * scale),
-        )
-        for kind, p in draws:
-            if p <= 0 or kind in have or self._path_rng(request, kind).random() >= p:
-                continue
-            if kind == "feedback_ignored":
-                m = mk.new_feedback_ignored(request, self._beliefs.get(request.previous_code))
-            else:
-                m = mk.new_instruction_over_observation(request)
+        if deaf and "feedback_ignored" not in have:
+            m = mk.new_feedback_ignored(request, self._beliefs.get(request.previous_code))
+            out += [m] if m is not None else []
+        kind = "instruction_over_observation"
+        p = profile.instruction_over_observation * scale
+        if p > 0 and kind not in have and self._path_rng(request, kind).random() < p:
+            m = mk.new_instruction_over_observation(request)
             out += [m] if m is not None else []
         return out
 
@@ -480,22 +468,22 @@ class FaultInjector:
             request.feedback,
             str(request.probe),
         ]
-        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
-        return int.from_bytes(digest[:8], "big")
+        return _digest(parts)
 
     def _key(self, request: WriteRequest) -> int:
         """A seed from the fault seed and the request's content, independent of call order."""
-        parts = [
+        return _digest([*self._situation(request), request.previous_code, repr(request.goal_hint)])
+
+    def _situation(self, request: WriteRequest) -> list[str]:
+        """The fault seed, the instruction, what was executed and what is believed: the parts
+        of a request every draw's key starts from."""
+        return [
             str(self.seed),
             request.instruction,
             ";".join(map(str, request.frozen)),
             ";".join(sorted(map(str, request.belief.true))),
             ";".join(sorted(map(str, request.belief.false))),
-            request.previous_code,
-            repr(request.goal_hint),
         ]
-        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
-        return int.from_bytes(digest[:8], "big")
 
 
 class FaultyCritic:
@@ -548,8 +536,13 @@ class FaultyCritic:
             ";".join(sorted(map(str, request.belief.false))),
             str(request.attempt),
         ]
-        digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
-        return int.from_bytes(digest[:8], "big")
+        return _digest(parts)
+
+
+def _digest(parts: Sequence[str]) -> int:
+    """A 64-bit seed from ``parts`` (stable across runs and machines, unlike ``hash``)."""
+    digest = hashlib.sha256("\x1f".join(parts).encode()).digest()
+    return int.from_bytes(digest[:8], "big")
 
 
 # -- code surgery --------------------------------------------------------------------------
@@ -573,7 +566,6 @@ def _fresh(made: Sequence[mk.Mistake], kept: Sequence[mk.Mistake]) -> int:
     return sum(1 for m in made if m not in kept)
 
 
-
 def _applied(draft: mk.Draft, m: mk.Mistake | None, made: list[mk.Mistake]) -> mk.Draft:
     """``draft`` with ``m`` made in its code (and ``m`` recorded in ``made``), or ``draft``
     unchanged where there is no mistake or it cannot be made there."""
@@ -582,6 +574,7 @@ def _applied(draft: mk.Draft, m: mk.Mistake | None, made: list[mk.Mistake]) -> m
         return draft
     made.append(m)
     return out
+
 
 def _draft(code: str, request: WriteRequest) -> mk.Draft | None:
     split = _split(code, request)
