@@ -27,39 +27,24 @@ import json
 import sys
 from collections import defaultdict
 from collections.abc import Callable
-from importlib import resources
 
+import bench_writer_profile as bwp
 from rich.console import Console
 from rich.table import Table
 
 BASELINES = ("cap", "lemur", "codesift", "llm-planner", "autogen")
 REPLANNERS = ("llm-planner", "autogen")
 LEVELS = ("high", "low", "stochastic")
-#: the paper's Table 2 row of each method
-PAPER_NAME = {
-    "cap": "CaP",
-    "lemur": "CaP w/ Lemur",
-    "codesift": "CaP w/ CodeSift",
-    "llm-planner": "LLM-Planner",
-    "autogen": "AutoGen",
-    "nesyro": "NeSyRo",
-}
-
 SR = Callable[[str, str], "float | None"]
 """``(method, level) -> mean SR over task types`` (None where it was not run)."""
 
 
 def paper_sr() -> SR:
-    data = json.loads(resources.files("nesyro.data").joinpath("paper_tables.json").read_text())
-    table = data["table2_rlbench"]["data"]
+    """The paper's Table 2 as an :data:`SR` (read by ``bench_writer_profile``'s reader)."""
 
     def get(method: str, level: str) -> float | None:
-        vals = [
-            d[PAPER_NAME[method]][level.capitalize()]["SR"]["mean"]
-            for d in table.values()
-            if level.capitalize() in d.get(PAPER_NAME.get(method, ""), {})
-        ]
-        return sum(vals) / len(vals) if vals else None
+        by_type = bwp.paper_sr(method, level)
+        return sum(by_type.values()) / len(by_type) if by_type else None
 
     return get
 
@@ -81,7 +66,7 @@ def observability_checks(ours: SR, theirs: SR) -> list[tuple[str, str, str, bool
         ok = None if None in (c, lo, hi) else c > lo > hi  # type: ignore[operator]
         out.append(
             (
-                f"{PAPER_NAME[m]} degrades: SR Complete > Low > High",
+                f"{bwp.paper_row(m)} degrades: SR Complete > Low > High",
                 fmt(theirs, m, ("complete", "low", "high")),
                 fmt(ours, m, ("complete", "low", "high")),
                 ok,
@@ -91,7 +76,8 @@ def observability_checks(ours: SR, theirs: SR) -> list[tuple[str, str, str, bool
             d, p = drop(ours, m, lv), drop(theirs, m, lv)
             out.append(
                 (
-                    f"{PAPER_NAME[m]} loses ≥ {need:.0f} points from Complete to {lv.capitalize()}",
+                    f"{bwp.paper_row(m)} loses ≥ {need:.0f} points from Complete to "
+                    f"{lv.capitalize()}",
                     "–" if p is None else f"{p:.1f}",
                     "–" if d is None else f"{d:.1f}",
                     None if d is None else d >= need,
@@ -101,7 +87,7 @@ def observability_checks(ours: SR, theirs: SR) -> list[tuple[str, str, str, bool
         d, p = drop(ours, m, "high"), drop(theirs, m, "high")
         out.append(
             (
-                f"{PAPER_NAME[m]} loses SR from Complete to High",
+                f"{bwp.paper_row(m)} loses SR from Complete to High",
                 "–" if p is None else f"{p:.1f}",
                 "–" if d is None else f"{d:.1f}",
                 None if d is None else d > 0,
@@ -120,7 +106,7 @@ def observability_checks(ours: SR, theirs: SR) -> list[tuple[str, str, str, bool
                 f"{ps['nesyro']:.1f} vs {min(v for k, v in ps.items() if k != 'nesyro'):.1f}",
                 "–"
                 if mine is None or worst is None
-                else f"{mine:.1f} vs {worst[1]:.1f} ({PAPER_NAME[worst[0]]})",
+                else f"{mine:.1f} vs {worst[1]:.1f} ({bwp.paper_row(worst[0])})",
                 None if mine is None or worst is None else mine < worst[1],
             )
         )
@@ -135,7 +121,7 @@ def observability_checks(ours: SR, theirs: SR) -> list[tuple[str, str, str, bool
                 f"{theirs('nesyro', lv):.1f} vs {pb:.1f}",
                 "–"
                 if mine is None or best is None
-                else f"{mine:.1f} vs {best[1]:.1f} ({PAPER_NAME[best[0]]})",
+                else f"{mine:.1f} vs {best[1]:.1f} ({bwp.paper_row(best[0])})",
                 None if mine is None or best is None else mine > best[1],
             )
         )
