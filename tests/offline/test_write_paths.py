@@ -636,3 +636,22 @@ def test_assumed_unobserved_never_swaps_an_object_the_request_names(
         out = f.write(req)
         assert "assumed_unobserved" not in [r.kind for r in f.last_records]
         assert out.code == offline.write(req).code
+
+
+def test_feedback_ignored_leaves_the_mistake_it_names_unmended(
+    offline: OfflineWriter, replans: list[list[WriteRequest]]
+) -> None:
+    """An overlooked lock, named by the failure ("... locked ..."), is mended at ``fix_named``
+    by a writer that reads the feedback, and only at ``fix_unnamed`` by one that ignores it."""
+    named = [reqs for reqs in replans if "locked" in reqs[1].feedback.lower()]
+    assert named, "no re-plan after a lock failure"
+    for reqs in named:
+        for rate, kept in ((1.0, True), (0.0, False)):
+            f = FaultInjector(
+                offline,
+                seed=0,
+                profile=only("feedback_ignored", rate, fix_named=1.0, fix_unnamed=0.0),
+            )
+            f._memo[reqs[1].previous_code] = (mk.overlooked("locked"),)
+            f.write(reqs[1])
+            assert ("overlooked_fact" in [r.kind for r in f.last_records]) is kept, rate
