@@ -183,13 +183,14 @@ class FaultInjector:
         )
         kept, notes = self._partial_fix(request, profile, inherited, kept)
         repair = 1.0 if request.attempt == 0 else profile.repair_new
-        scale = repair  # the base kinds' factor: a repair's, raised if anything is unobserved
+        # acting on the words over the observation is what an unknown scene invites: its factor
+        scene = repair
         if profile.unobserved_scale and mk.unobserved_objects(request):
-            scale *= 1.0 + profile.unobserved_scale
+            scene *= 1.0 + profile.unobserved_scale
         budget = max(0, profile.max_per_write - len(kept))
 
         def roll(kind: str) -> bool:
-            return rng.random() < profile.rate(kind) * scale
+            return rng.random() < profile.rate(kind) * repair
 
         # reading: one misread at most; a kept one stands for a new one
         fresh: list[mk.Mistake] = []
@@ -219,7 +220,7 @@ class FaultInjector:
                 fresh.append(m)
         reading += fresh
         reading += [m for m in kept if m.kind in mk.PATH_READING_KINDS]
-        reading += self._path_readings(request, profile, reading, repair, deaf)
+        reading += self._path_readings(request, profile, reading, scene, deaf)
         result, reading = self._inner_write(request, reading)
         made: list[mk.Mistake] = list(reading)
 
@@ -325,8 +326,9 @@ class FaultInjector:
         deaf: bool,
     ) -> list[mk.Mistake]:
         """``feedback_ignored`` (``deaf``: :meth:`_ignores_feedback`'s draw on a re-plan after a
-        failed action) and ``instruction_over_observation`` (any write; at ``repair_new`` in a
-        repair)."""
+        failed action) and ``instruction_over_observation`` (any write, at ``scale``: the
+        repair factor, raised by ``unobserved_scale`` where the instruction's objects are
+        unobserved)."""
         out: list[mk.Mistake] = []
         have = {m.kind for m in reading}
         if deaf and "feedback_ignored" not in have:

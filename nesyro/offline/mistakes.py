@@ -967,13 +967,18 @@ def false_alarm(
 
 
 def unobserved_objects(request: WriteRequest) -> int:
-    """How many of the scene's objects the writer sees a hidden property of as unknown (where it
-    is not 0, ``unobserved_scale`` raises the reading rates). It reads only the request (its
-    belief and domain), never the level's name."""
+    """How many of the objects the instruction picks out (:func:`instruction_objects`; every
+    object where it picks out none) the writer sees a hidden property of as unknown (where it
+    is not 0, ``unobserved_scale`` raises ``instruction_over_observation``'s rate). Unknowns
+    about objects the task does not touch do not count: a probe that answered what the task
+    needs leaves the writer sure of its scene. It reads only the request (its belief and
+    domain), never the level's name."""
     hidden = _hidden(request)
     if not hidden:
         return 0
     cat_type = request.domain.conventions.category_type
     names = {o.name for o in request.objects if o.type != cat_type}
+    relevant = set(instruction_objects(request)) & names
+    names = relevant or names
     unknown = request.belief.unknown(request.domain.universe(request.objects))
     return len({x for a in unknown if a.predicate in hidden for x in a.args if x in names})

@@ -161,18 +161,18 @@ class FaultProfile:
     ``critic_misses`` (a plan the critic should object to is accepted), ``critic_false_alarm``
     (a plan it would accept is objected to).
 
-    ``unobserved_scale``: what partial observability does to the writer's reading of the task —
-    each per-write reading and T_spec rate is multiplied by ``1 + unobserved_scale`` when any
-    object's hidden property is unknown to the writer
-    (:func:`nesyro.offline.mistakes.unobserved_objects` is not 0: never at Complete). A writer
-    unsure of the scene misreads more, not only where the unknown is; but how *many* things are
-    unknown does not make it misread the instruction more (that is what ``assumed_unobserved``,
-    one roll per unobserved object, is for): the factor does not grow with the count. (The
-    first fit made it ``1 + unobserved_scale * n``; fitted at Low, where n is about 1, it
-    predicted NeSyRo at High at 15 % against the paper's 61 %, because every reading rate was
-    multiplied 20–40 times; see ``FIT``.) It is read off the request, never off the level's
-    name, and does not scale per-call slips, ``overlooked_fact`` (already one roll per
-    unknown) or the write-path kinds (re-planning, critique, repair). Not a probability: in
+    ``unobserved_scale``: what an unknown scene does to a writer's reliance on the words —
+    ``instruction_over_observation``'s rate is multiplied by ``1 + unobserved_scale`` when an
+    object the instruction picks out has a hidden property the writer does not know
+    (:func:`nesyro.offline.mistakes.unobserved_objects` is not 0: never at Complete, and no
+    longer once probes have answered what the task needs). It scales nothing else. Two earlier
+    fits scaled every per-write reading and T_spec rate instead (``1 + scale * n``, then
+    ``1 + scale``): a misread instruction hurts every method alike and no check of what is
+    known catches it, so NeSyRo's verified repairs failed as often as CaP's single shot and the
+    fit predicted NeSyRo at High at 15–24 % against the paper's 61 % (see ``FIT``). Acting on
+    the words instead of the observation is the mistake the paper's methods differ on: the
+    baselines execute it, LC finds the unknown or false precondition and NeSyRo probes or
+    repairs. It is read off the request, never off the level's name. Not a probability: in
     [0, 20].
 
     ``heed_hint``: the writer acts on "in a dark room" (switches the light on first) unless it
@@ -223,8 +223,7 @@ class FaultProfile:
             if f.name == "unobserved_scale":
                 if not 0.0 <= v <= 20.0:
                     raise ValueError(
-                        f"fault profile {self.name!r}: unobserved_scale must be in [0, 20], "
-                        f"got {v}"
+                        f"fault profile {self.name!r}: unobserved_scale must be in [0, 20], got {v}"
                     )
                 continue
             if f.type in ("float", float) and not 0.0 <= v <= 1.0:
@@ -294,16 +293,18 @@ MILD = FaultProfile(
 #: The write-path rates of ``llm-v2``, fitted by hand on calibration seeds 1000..1009 and
 #: measured on 1000..1039 (tabletop, no CSC, all six methods at Complete and Low: 48 cells
 #: against the paper's Table 2) with ``bench_writer_profile.py --set KIND=RATE``. Each was
-#: moved for the cells it alone explains: ``unobserved_scale`` and ``assumed_unobserved`` for
-#: the first writes' drop from Complete to Low (CaP, Lemur, CodeSift at Low); the re-planning
+#: moved for the cells it alone explains: ``unobserved_scale`` (with
+#: ``instruction_over_observation``'s base rate, kept at Complete's 0.05, it makes that kind
+#: certain where the instruction's objects are unobserved) and ``assumed_unobserved`` for the
+#: first writes' drop from Complete to Low (CaP, Lemur, CodeSift at Low); the re-planning
 #: kinds for how little LLM-Planner and AutoGen recover after a failed action (the paper's
 #: re-planners lose about 30 points to Low, the stand-in with perfect re-planning lost 0);
 #: ``critic_misses`` and ``critic_false_alarm`` for AutoGen beside LLM-Planner; the repair
 #: kinds for Lemur and CodeSift's repair rounds. Not frozen yet: its High predictions fail
 #: (README).
 FIT: dict[str, float] = {
-    "unobserved_scale": 10.0,
-    "assumed_unobserved": 0.7,
+    "unobserved_scale": 19.0,
+    "assumed_unobserved": 1.0,
     "instruction_over_observation": 0.05,
     "feedback_ignored": 0.9,
     "repeat_failed_call": 0.6,

@@ -541,36 +541,72 @@ def test_truth_is_what_feedback_ignored_restores() -> None:
 
 
 # -- what partial observability does to every reading, and correlated re-plans ------------
-def test_unobserved_scale_raises_reading_rates_only_where_something_is_unknown(
+def test_unobserved_scale_raises_acting_on_the_words_only_where_the_task_is_unknown(
     offline: OfflineWriter, planner: FastDownward
 ) -> None:
-    """``unobserved_scale`` multiplies a per-write reading rate by ``1 + scale`` where anything
-    is unobserved: nothing changes at Complete; at Low the same small rate misreads far more
-    often."""
-    base = only("spec_missing_atom", 0.04)
+    """``unobserved_scale`` multiplies ``instruction_over_observation``'s rate by ``1 + scale``
+    where an object the instruction picks out is unobserved, and no other rate: nothing changes
+    at Complete; at Low the same small rate is taken far more often, while a T_spec slip's rate
+    (not scaled) is drawn as before."""
+    base = only("instruction_over_observation", 0.04, spec_missing_atom=0.3)
     scaled = dataclasses.replace(base, name="scaled", unobserved_scale=20.0)
     for seed in range(1000, 1004):
-        req = first_write(planner, offline, "relocation-tomatoes", "complete", seed)
+        req = first_write(planner, offline, "interaction-one", "complete", seed)
         assert mk.unobserved_objects(req) == 0
         a = FaultInjector(offline, seed=seed, profile=base)
         b = FaultInjector(offline, seed=seed, profile=scaled)
-        assert a.write(req).spec_json == b.write(req).spec_json
+        assert a.write(req).code == b.write(req).code
     hits = {"base": 0, "scaled": 0}
+    spec = {"base": 0, "scaled": 0}
     n = 0
-    for task in ("relocation-tomatoes", "interaction-one", "longhorizon-die"):
-        for seed in range(1000, 1006):
+    for task in ("interaction-one", "interaction-two", "auxiliary-drawer"):
+        for seed in range(1000, 1008):
             req = first_write(planner, offline, task, "low", seed)
-            if not mk.unobserved_objects(req):
+            if not mk.unobserved_objects(req) or mk.new_instruction_over_observation(req) is None:
                 continue
             n += 1
             for name, prof in (("base", base), ("scaled", scaled)):
                 f = FaultInjector(offline, seed=seed, profile=prof)
                 f.write(req)
-                hits[name] += any(r.kind == "spec_missing_atom" for r in f.last_records)
+                kinds = {r.kind for r in f.last_records}
+                hits[name] += "instruction_over_observation" in kinds
+                spec[name] += "spec_missing_atom" in kinds
     assert n >= 6
     assert hits["scaled"] >= n // 2 and hits["base"] <= 3  # 0.84 vs 0.04 a write
+    assert spec["scaled"] == spec["base"]
     with pytest.raises(ValueError, match="unobserved_scale must be in"):
         dataclasses.replace(base, unobserved_scale=21.0)
+
+
+def test_unobserved_objects_counts_only_the_objects_the_instruction_picks_out(
+    offline: OfflineWriter, planner: FastDownward
+) -> None:
+    """Unknowns about objects the task does not touch leave the writer sure of its scene: with
+    every hidden fact about the instruction's objects answered, the count is 0, however much
+    else is unknown; forgetting one of them makes it 1."""
+    from nesyro.symbolic.atoms import Atom
+    from nesyro.symbolic.belief import Truth
+
+    def split(req: WriteRequest) -> tuple[list[Atom], list[Atom]]:
+        objs = set(mk.instruction_objects(req))
+        unknown = req.belief.unknown(req.domain.universe(req.objects))
+        hidden = {p.name for p in req.domain.predicates if p.hidden}
+        theirs = [a for a in unknown if a.predicate in hidden and set(a.args) & objs]
+        others = [a for a in unknown if a.predicate in hidden and not set(a.args) & objs]
+        return theirs, others
+
+    found = (
+        (req, *split(req))
+        for task in ("relocation-tomatoes", "longhorizon-die", "auxiliary-drawer")
+        for seed in range(1000, 1006)
+        for req in [first_write(planner, offline, task, "high", seed)]
+    )
+    req, theirs, _ = next(f for f in found if f[1] and f[2])
+    assert mk.unobserved_objects(req) >= 1
+    answered = mk.set_values(req.belief, [(a, Truth.FALSE) for a in theirs])
+    assert mk.unobserved_objects(dataclasses.replace(req, belief=answered)) == 0
+    one = mk.set_values(answered, [(theirs[0], Truth.UNKNOWN)])
+    assert mk.unobserved_objects(dataclasses.replace(req, belief=one)) == 1
 
 
 def test_feedback_ignored_is_drawn_once_per_failure(
