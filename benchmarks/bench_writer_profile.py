@@ -1,24 +1,24 @@
 """A writer mistake profile, measured per method, task type and observability level beside the
 paper's Table 2.
 
-The ``llm-v2`` profile (:mod:`nesyro.offline.profiles`) is fitted so that all six methods the
-paper compares match its Complete and Low columns per task type on calibration seeds
+The default ``llm`` profile (:mod:`nesyro.offline.profiles`) is fitted so that all six methods
+the paper compares match its Complete and Low columns per task type on calibration seeds
 (1000..1039, never used by the benchmark); the High and Stochastic columns are predictions.
 ``--report`` measures both: every method at Complete and Low on the calibration seeds
-("fitted") and at High and Stochastic on the benchmark seeds 0..9 ("predicted"), each cell with
-the paper's SR and the absolute error, and per method the mean absolute error of its fitted and
-of its predicted cells. Without ``--report`` it runs CaP (no CSC model needed) at Complete over
-the calibration and benchmark seeds: the table the default ``llm`` profile (issue 9) was
-calibrated on; ``--methods`` and ``--levels`` widen it
-to any of the six methods and any level (NeSyRo runs without CSC, ``nesyro-no-csc``, and stands
-beside the paper's NeSyRo row, labelled as such). ``--set KIND=RATE`` tries a rate without
-editing the profile — how the fit was made.
+("fitted") and at High and Stochastic on the benchmark seeds 0..9 or --predict-seeds
+("predicted"), each cell with the paper's SR and the absolute error, and per method the mean
+absolute error of its fitted and of its predicted cells. Without ``--report`` it runs CaP (no
+CSC model needed) at Complete over the calibration and benchmark seeds: the table ``llm-v1``
+(issue 9) was calibrated on; ``--methods`` and ``--levels`` widen it to any of the six methods
+and any level (NeSyRo runs without CSC, ``nesyro-no-csc``, and stands beside the paper's NeSyRo
+row, labelled as such). ``--set KIND=RATE`` tries a rate without editing the profile — how the
+fit was made.
 
-    python benchmarks/bench_writer_profile.py --report --profile llm-v2 --json fit.json
+    python benchmarks/bench_writer_profile.py --report --predict-seeds 5000-5009 --json fit.json
     python benchmarks/bench_writer_profile.py                 # CaP at Complete, both seed sets
     python benchmarks/bench_writer_profile.py --profile mild --seeds 0-9
     python benchmarks/bench_writer_profile.py --seeds 1000-1039 --per-task
-    python benchmarks/bench_writer_profile.py --profile llm-v2 --methods llm-planner \\
+    python benchmarks/bench_writer_profile.py --methods llm-planner \\
         --levels complete,low --seeds 1000-1009 --set feedback_ignored=0.9
 """
 
@@ -326,7 +326,7 @@ def report_summary(out: dict[str, Any]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
-        "--profile", default="llm", help="none, mild, llm, llm-v2 or a rate in [0, 1]"
+        "--profile", default="llm", help="none, mild, llm, llm-v1 or a rate in [0, 1]"
     )
     parser.add_argument(
         "--seeds",

@@ -13,23 +13,23 @@ failed action (:data:`PER_REPLAN`), initial code under partial observability
 critic's review (:data:`PER_REVIEW`). Their rates depend only on what the writer (or critic)
 sees — the kind of feedback, recognised from its text, how much is unobserved, how long the
 executed history is — and never on which method asks: no profile field, and no code in
-:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm`` leave them all at 0.
+:mod:`nesyro.offline`, names a method. ``none``, ``mild`` and ``llm-v1`` leave them all at 0.
 
-``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v2`` or a rate in [0, 1] (today's
+``--faults`` accepts ``none``, ``mild``, ``llm``, ``llm-v1`` or a rate in [0, 1] (today's
 injector: one of the five original kinds in that fraction of first writes, repairs clean) —
 :func:`parse_faults`. The writer never looks at the task's id or type: what differs between
 tasks comes only from what their code and instruction offer to get wrong.
 
-``llm`` (the default) is the issue-9 fit: CaP at Complete only (Object Relocation 93.8 vs 90,
-Object Interaction 77.5 vs 75, Auxiliary Manipulation 77.5 vs 85, Long-Horizon 45 vs 40, SR %
-on calibration seeds 1000..1039, which the benchmark never uses), with every write-path kind at
-0 — its re-planners re-plan with perfect reasoning. ``llm-v2`` is the fit on every write path
-in progress (issue 20): with ``llm``'s first-write rates, the write-path rates (:data:`FIT`)
-were chosen so that the six rows of the paper's Table 2 match its Complete and Low columns per
-task type on the tabletop, on seeds 1000..1039; the High and Stochastic columns are its
-predictions, measured on seeds 0..9 and 2000..2009 (``benchmarks/bench_writer_profile.py
---report --profile llm-v2``). They do not hold yet, so it is not the default. The clean writer
-(``none``) scores 100 everywhere.
+``llm`` (the default) is the fit on every write path (issue 20): the first-write rates of the
+issue-9 fit, plus the write-path rates (:data:`FIT`), chosen so that the six rows of the
+paper's Table 2 match its Complete and Low columns per task type on the tabletop, on
+calibration seeds 1000..1039 (which the benchmark never uses); the High and Stochastic columns
+are its predictions, measured on seeds 5000..5009 and 6000..6009, which no choice was made on
+(``benchmarks/bench_writer_profile.py --report``; README, "The writer fitted on every write
+path"). ``llm-v1`` is the issue-9 fit alone — CaP at Complete only, every write-path kind at 0,
+so its re-planners re-plan with perfect reasoning — the default before issue 20, kept so the
+tables made with it can be reproduced. The clean writer (``none``) writes the clean answer:
+100 % at Complete; below it only what the robot does not know fails it.
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ from dataclasses import dataclass, fields
 __all__ = [
     "FIT",
     "LLM",
-    "LLM_V2",
+    "LLM_V1",
     "MILD",
     "NONE",
     "PATH_KINDS",
@@ -57,9 +57,9 @@ __all__ = [
 
 #: The ``--faults`` help text, shared by ``nesyro run`` and ``nesyro bench``.
 FAULTS_HELP = (
-    "writer mistakes: none, mild, llm (calibrated so CaP at Complete matches the paper), "
-    "llm-v2 (fitted on every write path to the paper's Complete and Low columns; its High "
-    "predictions do not hold yet) or a rate in [0, 1] (the original five fault kinds on first "
+    "writer mistakes: none, mild, llm (fitted on every write path to the paper's Complete and "
+    "Low columns), llm-v1 (first writes only, calibrated so CaP at Complete matches the paper; "
+    "the default before issue 20) or a rate in [0, 1] (the original five fault kinds on first "
     "writes)"
 )
 
@@ -290,7 +290,7 @@ MILD = FaultProfile(
     doc="A light touch: a careful model's occasional slip; repairs mostly mend them.",
 )
 
-#: The write-path rates of ``llm-v2``, fitted by hand on calibration seeds 1000..1009 and
+#: The write-path rates of ``llm``, fitted by hand on calibration seeds 1000..1009 and
 #: measured on 1000..1039 (tabletop, no CSC, all six methods at Complete and Low: 48 cells
 #: against the paper's Table 2) with ``bench_writer_profile.py --set KIND=RATE``. Each was
 #: moved for the cells it alone explains: ``unobserved_scale`` (with
@@ -300,8 +300,9 @@ MILD = FaultProfile(
 #: kinds for how little LLM-Planner and AutoGen recover after a failed action (the paper's
 #: re-planners lose about 30 points to Low, the stand-in with perfect re-planning lost 0);
 #: ``critic_misses`` and ``critic_false_alarm`` for AutoGen beside LLM-Planner; the repair
-#: kinds for Lemur and CodeSift's repair rounds. Not frozen yet: its High predictions fail
-#: (README).
+#: kinds for Lemur and CodeSift's repair rounds. Frozen before the predictions were
+#: measured on seeds 5000..5009 and 6000..6009 (README, "The writer fitted on every write
+#: path").
 FIT: dict[str, float] = {
     "unobserved_scale": 19.0,
     "assumed_unobserved": 1.0,
@@ -316,8 +317,8 @@ FIT: dict[str, float] = {
     "critic_false_alarm": 0.4,
 }
 
-LLM = FaultProfile(
-    "llm",
+LLM_V1 = FaultProfile(
+    "llm-v1",
     unknown_object=0.005,
     wrong_argument=0.007,
     missing_step=0.008,
@@ -340,23 +341,25 @@ LLM = FaultProfile(
     heed_hint=True,
     first_only=False,
     doc=(
-        "Calibrated so that CaP at Complete on the tabletop matches the paper's CaP at Complete "
-        "per task type (Table 2, last column: Relocation 90, Interaction 75, Auxiliary 85, "
-        "Long-Horizon 40 % SR) within 10 points, on calibration seeds 1000..1039 — never used "
-        "by the benchmark (seeds 0..9). The fit was made against the world with undocumented "
-        "hazards and sensing noise (issue 9 part 1). Per-call rates sum to 0.03, so a ten-call "
-        "plan errs in a call about one time in four; the per-write reading mistakes hit one-call "
-        "plans as hard. What the observation reports about a hidden property the instruction "
-        "does not mention (a lock, a container's contents) is overlooked in 32 % of writes each, "
-        "one it does mention (identity, when it names a category) in 3 %. The write-path kinds "
-        "(re-planning, observation, repair, critique) are all 0, so re-planners re-plan with "
-        "perfect reasoning (see llm-v2). Reproduce with benchmarks/bench_writer_profile.py."
+        "The default before issue 20 (named llm until then; the README's tables marked llm-v1 "
+        "were made with it). Calibrated so that CaP at Complete on the tabletop matches the "
+        "paper's CaP at Complete per task type (Table 2, last column: Relocation 90, "
+        "Interaction 75, Auxiliary 85, Long-Horizon 40 % SR) within 10 points, on calibration "
+        "seeds 1000..1039 — never used by the benchmark (seeds 0..9). The fit was made against "
+        "the world with undocumented hazards and sensing noise (issue 9 part 1). Per-call rates"
+        " sum to 0.03, so a ten-call plan errs in a call about one time in four; the per-write "
+        "reading mistakes hit one-call plans as hard. What the observation reports about a "
+        "hidden property the instruction does not mention (a lock, a container's contents) is "
+        "overlooked in 32 % of writes each, one it does mention (identity, when it names a "
+        "category) in 3 %. The write-path kinds (re-planning, observation, repair, critique) "
+        "are all 0, so re-planners re-plan with perfect reasoning (see llm). Reproduce with "
+        "benchmarks/bench_writer_profile.py --profile llm-v1."
     ),
 )
 
-LLM_V2 = dataclasses.replace(
-    LLM,
-    name="llm-v2",
+LLM = dataclasses.replace(
+    LLM_V1,
+    name="llm",
     feedback_ignored=FIT["feedback_ignored"],
     repeat_failed_call=FIT["repeat_failed_call"],
     forgot_executed=FIT["forgot_executed"],
@@ -369,25 +372,26 @@ LLM_V2 = dataclasses.replace(
     critic_false_alarm=FIT["critic_false_alarm"],
     unobserved_scale=FIT["unobserved_scale"],
     doc=(
-        "NOT THE DEFAULT: ITS PREDICTIONS DO NOT YET HOLD. Fitted on every write path (issue "
-        "20): llm's rates for first writes, plus rates "
-        "for the mistakes of code under partial observability, re-planning after a failed "
-        "action, repair and critique, fitted so that the six rows of the paper's Table 2 "
+        "The default. Fitted on every write path (issue 20): llm-v1's rates for first writes, "
+        "plus rates for the mistakes of code under partial observability, re-planning after a "
+        "failed action, repair and critique, fitted so that the six rows of the paper's Table 2 "
         "match its Complete and Low columns per task type, on calibration seeds 1000..1039 — "
         "never used by the benchmark (seeds 0..9); the High and Stochastic columns are "
-        "predictions, measured on the benchmark seeds. Measured: fitted mean absolute error "
-        "9.4 points, predicted 20.2 (NeSyRo at High 24 against the paper's 61), so it does "
-        "not replace llm yet (README, 'The writer fitted on every write path'). Reproduce "
-        "with benchmarks/bench_writer_profile.py --report --profile llm-v2."
+        "predictions, measured on seeds 5000..5009 and 6000..6009, which no choice was made on. "
+        "Measured (tabletop, no CSC): fitted mean absolute error 9.0 points (LLM-Planner 15.0 "
+        "and AutoGen 10.9 above the target of 10), predicted 20.7 (target 15): NeSyRo's row "
+        "within 11.2, the baselines' High and Stochastic cells 14–35 points above the paper; "
+        "the paper's 15 observability findings all hold (README, 'The writer fitted on every "
+        "write path'). Reproduce with benchmarks/bench_writer_profile.py --report."
     ),
 )
-"""The write-path fit in progress: see ``FIT`` for how each rate was chosen."""
+"""The write-path fit: see ``FIT`` for how each rate was chosen."""
 
-PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V2)}
+PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V1)}
 
 
 def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
-    """A profile's name (``none``/``mild``/``llm``/``llm-v2``) -> that profile; a number (or
+    """A profile's name (``none``/``mild``/``llm``/``llm-v1``) -> that profile; a number (or
     numeric text) in [0, 1] -> the float (today's injector); anything else is refused with one
     line."""
     if isinstance(value, FaultProfile):

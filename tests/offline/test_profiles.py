@@ -17,6 +17,7 @@ from nesyro.llm.backends import make_writer
 from nesyro.offline.faults import FaultInjector
 from nesyro.offline.profiles import (
     LLM,
+    LLM_V1,
     MILD,
     NONE,
     PER_CALL,
@@ -64,25 +65,26 @@ def goal_of(spec_json: str) -> list[str]:
 # -- parsing and naming --------------------------------------------------------------------
 def test_parse_faults() -> None:
     assert parse_faults("llm") is LLM and parse_faults("MILD") is MILD
+    assert parse_faults("llm-v1") is LLM_V1
     assert parse_faults("none") is NONE and parse_faults(None) is NONE
     assert parse_faults("0.3") == 0.3 and parse_faults(0.0) == 0.0 and parse_faults(1) == 1.0
-    assert parse_faults(LLM) is LLM
+    assert parse_faults(LLM_V1) is LLM_V1
     for bad in ("x", "1.5", "-0.1", "nan", ""):
         with pytest.raises(ValueError) as e:
             parse_faults(bad)
         assert str(e.value) == (
-            f"unknown fault profile {bad!r}; choose none, mild, llm, llm-v2 or a rate in [0, 1]"
+            f"unknown fault profile {bad!r}; choose none, mild, llm, llm-v1 or a rate in [0, 1]"
         )
         assert "\n" not in str(e.value)
 
 
 def test_profiles_are_frozen_typed_data() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
-        LLM.misread_count = 0.5  # type: ignore[misc]
-    assert set(LLM.per_call) == set(PER_CALL) and set(LLM.per_write) == set(PER_WRITE)
-    assert NONE.is_clean and not LLM.is_clean and not MILD.is_clean
-    assert sum(MILD.per_call.values()) < sum(LLM.per_call.values())
-    assert "1000..1039" in LLM.doc and "0..9" in LLM.doc
+        LLM_V1.misread_count = 0.5  # type: ignore[misc]
+    assert set(LLM_V1.per_call) == set(PER_CALL) and set(LLM_V1.per_write) == set(PER_WRITE)
+    assert NONE.is_clean and not LLM_V1.is_clean and not MILD.is_clean
+    assert sum(MILD.per_call.values()) < sum(LLM_V1.per_call.values())
+    assert "1000..1039" in LLM_V1.doc and "0..9" in LLM_V1.doc
     with pytest.raises(ValueError, match="must be in"):
         FaultProfile("bad", misread_count=1.5)
 
@@ -111,7 +113,7 @@ def test_bench_refuses_a_bad_profile_in_one_line(tmp_path: Path) -> None:
     assert res.exit_code == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert lines == [
-        "error: unknown fault profile 'x'; choose none, mild, llm, llm-v2 or a rate in [0, 1]"
+        "error: unknown fault profile 'x'; choose none, mild, llm, llm-v1 or a rate in [0, 1]"
     ]
 
 
@@ -168,7 +170,7 @@ def test_overlooked_lock_opens_a_locked_drawer(offline: OfflineWriter) -> None:
 
 
 def test_overlooked_named_is_a_separate_lower_rate() -> None:
-    assert LLM.overlooked_named < LLM.overlooked_fact
+    assert LLM_V1.overlooked_named < LLM_V1.overlooked_fact
 
 
 def test_hint_heeded_or_ignored(offline: OfflineWriter) -> None:
@@ -289,7 +291,7 @@ def test_a_repair_round_can_keep_a_mistake_under_llm(offline: OfflineWriter) -> 
     found = None
     for seed in range(60):
         env, req = setup("longhorizon-dice", seed % 10)
-        f = FaultInjector(offline, seed=seed, profile=LLM)
+        f = FaultInjector(offline, seed=seed, profile=LLM_V1)
         first = f.write(req)
         visible = ("syntax_error", "unknown_object", "hallucinated_skill", "missing_step")
         made = [r for r in f.last_records if r.kind in visible]
@@ -303,13 +305,13 @@ def test_a_repair_round_can_keep_a_mistake_under_llm(offline: OfflineWriter) -> 
     assert found is not None, "no seed kept a first-round mistake through the repair"
     env, req, first, second, mistake = found
     clean = clean_writer.write(req).code
-    assert second.code != clean and second.writer == "offline+llm"
+    assert second.code != clean and second.writer == "offline+llm-v1"
     wrong = set(first.code.splitlines()) - set(clean.splitlines())
     if mistake.kind != "missing_step":  # the broken line itself is still there
         assert wrong and wrong & set(second.code.splitlines())
     else:  # the dropped call is still missing
         assert len(calls_of(env, second.code)) < len(calls_of(env, clean))
-    f2 = FaultInjector(offline, seed=0, profile=LLM)
+    f2 = FaultInjector(offline, seed=0, profile=LLM_V1)
     assert f2.write(req) is not None  # a fresh injector: nothing remembered, nothing kept
     f2.write(repair_of(req, first.code, "- unrelated"))
     assert not any(r.kept for r in f2.last_records)
@@ -318,7 +320,7 @@ def test_a_repair_round_can_keep_a_mistake_under_llm(offline: OfflineWriter) -> 
 def test_a_named_mistake_is_fixed_more_often_than_an_unnamed_one(
     offline: OfflineWriter,
 ) -> None:
-    profile = dataclasses.replace(LLM, syntax_error=0.3, max_per_write=1)
+    profile = dataclasses.replace(LLM_V1, syntax_error=0.3, max_per_write=1)
     fixed = {"named": 0, "unnamed": 0}
     tried = 0
     for seed in range(40):
@@ -378,12 +380,12 @@ def test_deterministic_and_independent_of_call_order(offline: OfflineWriter) -> 
     requests = [
         setup(t, s)[1] for t in ("relocation-tomatoes", "longhorizon-dice") for s in range(4)
     ]
-    one = FaultInjector(offline, seed=3, profile=LLM)
+    one = FaultInjector(offline, seed=3, profile=LLM_V1)
     forward = [(r.code, r.spec_json) for r in map(one.write, requests)]
-    other = FaultInjector(offline, seed=3, profile=LLM)
+    other = FaultInjector(offline, seed=3, profile=LLM_V1)
     backward = [(o.code, o.spec_json) for o in map(other.write, reversed(requests))][::-1]
     assert forward == backward
-    hot = dataclasses.replace(LLM, overlooked_fact=0.6, misread_count=0.3, missing_step=0.2)
+    hot = dataclasses.replace(LLM_V1, overlooked_fact=0.6, misread_count=0.3, missing_step=0.2)
     a = [FaultInjector(offline, seed=1, profile=hot).write(r).code for r in requests]
     b = [FaultInjector(offline, seed=2, profile=hot).write(r).code for r in requests]
     assert a != b

@@ -28,7 +28,7 @@ from nesyro.offline.faults import FaultInjector, FaultyCritic
 from nesyro.offline.profiles import (
     FIT,
     LLM,
-    LLM_V2,
+    LLM_V1,
     MILD,
     NONE,
     PATH_KINDS,
@@ -111,19 +111,18 @@ def first_write(planner: FastDownward, offline: OfflineWriter, task: str, level:
 
 # -- the profiles ------------------------------------------------------------------------
 def test_shipped_profiles_leave_the_path_kinds_at_zero(planner: FastDownward) -> None:
-    for p in (NONE, MILD, LLM):
+    for p in (NONE, MILD, LLM_V1):
         assert not any(p.per_path.values()), p.name
-    assert set(LLM_V2.per_path) == set(PATH_KINDS) and all(LLM_V2.per_path.values())
+    assert set(LLM.per_path) == set(PATH_KINDS) and all(LLM.per_path.values())
+    assert parse_faults("llm-v1") is LLM_V1 is PROFILES["llm-v1"]
     assert parse_faults("llm") is LLM is PROFILES["llm"]
-    assert parse_faults("llm-v2") is LLM_V2 is PROFILES["llm-v2"]
-    assert "1000..1039" in LLM_V2.doc and "0..9" in LLM_V2.doc and "--report" in LLM_V2.doc
-    assert "NOT THE DEFAULT" in LLM_V2.doc
-    assert {k: LLM_V2.rate(k) for k in (*PER_CALL, *PER_WRITE)} == {
-        k: LLM.rate(k) for k in (*PER_CALL, *PER_WRITE)
+    assert "1000..1039" in LLM.doc and "5000..5009" in LLM.doc and "--report" in LLM.doc
+    assert {k: LLM.rate(k) for k in (*PER_CALL, *PER_WRITE)} == {
+        k: LLM_V1.rate(k) for k in (*PER_CALL, *PER_WRITE)
     }
-    assert {k: LLM_V2.rate(k) for k in PATH_KINDS} == {k: FIT[k] for k in PATH_KINDS}
-    assert LLM_V2.unobserved_scale == FIT["unobserved_scale"] and not LLM.unobserved_scale
-    assert make_writer("offline", planner=planner, fault_rate="llm-v2").name == "offline+llm-v2"
+    assert {k: LLM.rate(k) for k in PATH_KINDS} == {k: FIT[k] for k in PATH_KINDS}
+    assert LLM.unobserved_scale == FIT["unobserved_scale"] and not LLM_V1.unobserved_scale
+    assert make_writer("offline", planner=planner, fault_rate="llm").name == "offline+llm"
     with pytest.raises(ValueError, match="must be in"):
         FaultProfile("bad", partial_fix=1.5)
 
@@ -139,11 +138,11 @@ def test_a_path_kind_that_cannot_apply_changes_nothing(
         for t in ("relocation-tomatoes", "longhorizon-dice")
         for s in (1000, 1001)
     ]
-    want = [FaultInjector(offline, seed=7, profile=LLM).write(r).code for r in reqs]
+    want = [FaultInjector(offline, seed=7, profile=LLM_V1).write(r).code for r in reqs]
     for kind in PATH_KINDS:
         if kind == "instruction_over_observation":  # reads what is observed: applies here
             continue
-        hot = dataclasses.replace(LLM, **{kind: 1.0})
+        hot = dataclasses.replace(LLM_V1, **{kind: 1.0})
         got = [FaultInjector(offline, seed=7, profile=hot).write(r).code for r in reqs]
         assert got == want, kind
 
@@ -369,7 +368,7 @@ def test_critic_misses_and_false_alarms(offline: OfflineWriter, planner: FastDow
         "critic_false_alarm"
     )
     # rates at 0: the critic is the symbolic one itself
-    assert FaultInjector(offline, profile=LLM).wrap_critic(base) is base
+    assert FaultInjector(offline, profile=LLM_V1).wrap_critic(base) is base
 
 
 def test_autogen_reviews_with_the_writers_critic(
@@ -389,7 +388,7 @@ def test_autogen_reviews_with_the_writers_critic(
 
 
 # -- no rate by method -------------------------------------------------------------------
-HOT = dataclasses.replace(LLM_V2, name="hot", **dict.fromkeys(PATH_KINDS, 0.5))
+HOT = dataclasses.replace(LLM, name="hot", **dict.fromkeys(PATH_KINDS, 0.5))
 
 
 @pytest.mark.parametrize(
@@ -495,7 +494,7 @@ def test_no_rate_is_keyed_by_a_method() -> None:
         assert not [f.name for f in dataclasses.fields(cls) if "method" in f.name]
     assert list(inspect.signature(FaultProfile.rate).parameters) == ["self", "kind"]
     for kind in PATH_KINDS:
-        assert LLM_V2.rate(kind) == getattr(LLM_V2, kind)
+        assert LLM.rate(kind) == getattr(LLM, kind)
 
 
 # -- the bench script ----------------------------------------------------------------------
@@ -505,9 +504,9 @@ def test_bench_script_compares_methods_and_levels(tmp_path: Path) -> None:
 
     out = tmp_path / "r.json"
     args = ["--methods", "llm-planner,nesyro-no-csc", "--levels", "low", "--seeds", "1000"]
-    assert bwp.main([*args, "--workers", "1", "--profile", "llm-v2", "--json", str(out)]) == 0
+    assert bwp.main([*args, "--workers", "1", "--profile", "llm", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
-    assert data["writer"] == "offline+llm-v2" and data["methods"] == [
+    assert data["writer"] == "offline+llm" and data["methods"] == [
         "llm-planner",
         "nesyro-no-csc",
     ]
@@ -642,7 +641,7 @@ def test_bench_script_set_overrides_a_rate() -> None:
 
     p = bwp.with_overrides("llm", ["feedback_ignored=0.7", "unobserved_scale=4", "max_per_write=2"])
     assert p.feedback_ignored == 0.7 and p.unobserved_scale == 4.0 and p.max_per_write == 2
-    assert p.name.startswith("llm[") and p.misread_count == LLM.misread_count
+    assert p.name.startswith("llm[") and p.misread_count == LLM_V1.misread_count
     assert bwp.with_overrides("llm", None) == "llm"
     for bad in (["nope=1"], ["feedback_ignored"], ["feedback_ignored=x"], ["name=y"]):
         with pytest.raises(ValueError, match="--set"):
