@@ -380,7 +380,7 @@ LLM = dataclasses.replace(
         "predictions, measured on seeds 5000..5009 and 6000..6009, which no choice was made on. "
         "Measured (tabletop, no CSC): fitted mean absolute error 9.0 points (LLM-Planner 15.0 "
         "and AutoGen 10.9 above the target of 10), predicted 20.7 (target 15): NeSyRo's row "
-        "within 11.2, the baselines' High and Stochastic cells 14–35 points above the paper; "
+        "within 11.2, the baselines' High and Stochastic cells 12–34 points above the paper; "
         "the paper's 15 observability findings all hold (README, 'The writer fitted on every "
         "write path'). Reproduce with benchmarks/bench_writer_profile.py --report."
     ),
