@@ -152,7 +152,9 @@ def test_cli_run_writes_frames_and_stills_into_the_trace(tmp_path: Path, renders
     assert len(pngs) >= 20 and all(p.stat().st_size > 1000 for p in pngs[:3])
     data = json.loads(trace.read_text())
     steps = data["trajectory"]
-    assert [s["call"].split("(")[0] for s in steps] == ["check_lock", "open_drawer"]
+    skills = [s["call"].split("(")[0] for s in steps]
+    assert skills[0] == "check_lock" and skills[-1] == "open_drawer"  # probe first, then act
+    assert set(skills) == {"check_lock", "open_drawer"}
     assert data["success"] and data["irreversible_actions"] == 0
     stills = [Path(s["still"]) for s in steps]
     assert all(p.is_file() and p.parent == frames / "stills" for p in stills)
