@@ -287,7 +287,7 @@ def run_sweep(
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
-    from nesyro.offline.profiles import parse_faults
+    from nesyro.offline.profiles import REDEFINED, FaultProfile, parse_faults
 
     parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
     from nesyro.agent.validation import LC_MODES
@@ -306,7 +306,12 @@ def run_sweep(
     methods = tuple(dict.fromkeys(k.method for k in keys))
     n_workers = max(1, workers or default_workers())
     t0 = time.perf_counter()
-    Store(db_path).close()  # a bad file fails now, before workers load anything
+    profile = parse_faults(fault_rate)
+    with Store(db_path) as store:  # a bad file fails now, before workers load anything
+        if isinstance(profile, FaultProfile):
+            store.check_profile(
+                profile.name, profile.fingerprint, redefined_as=REDEFINED.get(profile.name)
+            )
     if executor == "serial":
         n_workers = 1
     if executor == "pool" and "NESYRO_CSC_THREADS" not in os.environ:

@@ -404,6 +404,36 @@ class Store:
         row = self._db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
         return int(row[0])
 
+    # -- the writer's fault profile --------------------------------------------------------
+    def check_profile(
+        self, name: str, fingerprint: str, *, redefined_as: str | None = None
+    ) -> None:
+        """Refuse to add to episodes swept under other rates of the fault profile ``name``, and
+        record its fingerprint where none is. ``redefined_as``: the name the profile's earlier
+        rates have now; episodes of writer ``*+name`` in a database that recorded no
+        fingerprint for it were swept under those."""
+        key = f"fault_profile:{name}"
+        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        if row is not None:
+            if row[0] != fingerprint:
+                raise StoreError(
+                    f"{self.path}: its {name!r} episodes were swept with other rates of that "
+                    "fault profile; sweep into a new --db"
+                )
+            return
+        if redefined_as is not None:
+            (old,) = self._db.execute(
+                "SELECT COUNT(*) FROM episodes WHERE writer LIKE ?", (f"%+{name}",)
+            ).fetchone()
+            if old:
+                raise StoreError(
+                    f"{self.path}: its {old} {name!r} episodes were swept before that fault "
+                    f"profile was redefined (their rates are today's {redefined_as!r}); sweep "
+                    "into a new --db"
+                )
+        with self._tx() as db:
+            db.execute("INSERT INTO meta (key, value) VALUES (?, ?)", (key, fingerprint))
+
     # -- writing -------------------------------------------------------------------------
     def add(self, result: EpisodeResult) -> bool:
         """Store one episode in its own transaction; False if that row already exists."""

@@ -35,6 +35,8 @@ tables made with it can be reproduced. The clean writer (``none``) writes the cl
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 from dataclasses import dataclass, fields
 
 __all__ = [
@@ -51,6 +53,7 @@ __all__ = [
     "PER_REVIEW",
     "PER_WRITE",
     "PROFILES",
+    "REDEFINED",
     "FaultProfile",
     "parse_faults",
 ]
@@ -233,6 +236,15 @@ class FaultProfile:
         if self.max_per_write < 1:
             raise ValueError(f"fault profile {self.name!r}: max_per_write must be at least 1")
 
+    @property
+    def fingerprint(self) -> str:
+        """A digest of the rates (not the name or the doc): what a results database records,
+        so that a sweep is never resumed under other rates of the same name."""
+        rates = {
+            f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("name", "doc")
+        }
+        return hashlib.sha256(json.dumps(rates, sort_keys=True).encode()).hexdigest()[:16]
+
     def rate(self, kind: str) -> float:
         """The rate of mistake ``kind`` (keyed by the kind alone: there is nothing else to key
         it by)."""
@@ -388,6 +400,11 @@ LLM = dataclasses.replace(
 """The write-path fit: see ``FIT`` for how each rate was chosen."""
 
 PROFILES: dict[str, FaultProfile] = {p.name: p for p in (NONE, MILD, LLM, LLM_V1)}
+
+#: Profile names whose rates were changed, and the name the earlier rates have now: episodes a
+#: results database holds under such a name, from before databases recorded fingerprints, were
+#: swept under the earlier rates (``llm`` meant today's ``llm-v1`` until issue 20).
+REDEFINED: dict[str, str] = {"llm": "llm-v1"}
 
 
 def parse_faults(value: str | float | FaultProfile | None) -> FaultProfile | float:
