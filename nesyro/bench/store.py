@@ -431,8 +431,9 @@ class Store:
                     f"profile was redefined (their rates are today's {redefined_as!r}); sweep "
                     "into a new --db"
                 )
-        with self._tx() as db:
-            db.execute("INSERT INTO meta (key, value) VALUES (?, ?)", (key, fingerprint))
+        with self._tx() as db:  # a sweep started beside this one may have recorded it first
+            db.execute("INSERT OR IGNORE INTO meta (key, value) VALUES (?, ?)", (key, fingerprint))
+        self.check_profile(name, fingerprint)
 
     # -- writing -------------------------------------------------------------------------
     def add(self, result: EpisodeResult) -> bool:
