@@ -289,7 +289,7 @@ def run_sweep(
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
     from nesyro.offline.profiles import REDEFINED, FaultProfile, parse_faults
 
-    parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
+    profile = parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
     from nesyro.agent.validation import LC_MODES
 
     if lc not in LC_MODES:
@@ -306,7 +306,6 @@ def run_sweep(
     methods = tuple(dict.fromkeys(k.method for k in keys))
     n_workers = max(1, workers or default_workers())
     t0 = time.perf_counter()
-    profile = parse_faults(fault_rate)
     with Store(db_path) as store:  # a bad file fails now, before workers load anything
         if isinstance(profile, FaultProfile):
             store.check_profile(
