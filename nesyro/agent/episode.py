@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, Self, runtime_checkable
 
-from nesyro.agent.execute import execute
+from nesyro.agent.execute import Monitor, execute
 from nesyro.agent.trace import (
     EpisodeStatus,
     EpisodeTrace,
@@ -216,10 +216,16 @@ class EpisodeContext:
         )
 
     def execute(
-        self, node: PolicyNode, *, probe: bool = False, stop_on_failure: bool = False
-    ) -> None:
+        self,
+        node: PolicyNode,
+        *,
+        probe: bool = False,
+        stop_on_failure: bool = False,
+        monitor: Monitor | None = None,
+    ) -> str | None:
         """Run ``node.code`` in the sandbox (a probe may use only probe-safe skills); every
-        step joins o≤t, the node and the trajectory.
+        step joins o≤t, the node and the trajectory. Returns the surprise a ``monitor``
+        stopped the run on (None: it was not stopped by one).
 
         A grounded node runs under its validated calls (``node.validated``): whatever its text
         does, the only calls that reach the world are those, in order — a call that differs
@@ -240,14 +246,18 @@ class EpisodeContext:
                 on_step=on_step,
                 stop_on_failure=stop_on_failure,
                 expected=expected,
+                monitor=monitor,
             )
         self.history = ex.history
         node.executed = [*node.executed, *ex.steps]
         self.trace.trajectory.extend(ex.steps)
         if probe:
             self.trace.probes_executed += len(ex.steps)
-        if ex.sandbox.status != "ok":
+        if ex.surprise is not None:
+            node.reason = f"execution stopped on a surprise: {ex.surprise}"
+        elif ex.sandbox.status != "ok":
             node.reason = f"execution stopped: {ex.sandbox.status} {ex.sandbox.error or ''}"
+        return ex.surprise
 
     def fail(self, error: BaseException) -> None:
         """End the episode as an error (the trace keeps what was done until then)."""

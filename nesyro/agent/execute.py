@@ -20,11 +20,17 @@ class StepFailed(RuntimeError):
     """Raised inside the sandbox to stop at the first failed step."""
 
 
+#: ``monitor(call, step, history)``, after each step with the history that includes it: a
+#: one-line surprise stops the run there (a closed loop re-plans from it), None goes on.
+Monitor = Callable[[SkillCall, ExecutedStep, History], str | None]
+
+
 @dataclass
 class Execution:
     history: History
     steps: list[ExecutedStep]
     sandbox: SandboxResult
+    surprise: str | None = None  # what the monitor saw, when it stopped the run
 
 
 def execute(
@@ -39,17 +45,21 @@ def execute(
     time_limit_s: float = 30.0,
     stop_on_failure: bool = False,
     expected: Sequence[SkillCall] | None = None,
+    monitor: Monitor | None = None,
 ) -> Execution:
     """``stop_on_failure``: a failed step ends the run (re-planning baselines take over).
     ``expected``: the validated calls; the code may make only these, in order (a call that
-    differs stops the run before it reaches ``env``; see :func:`run_policy`)."""
+    differs stops the run before it reaches ``env``; see :func:`run_policy`). ``monitor``:
+    compares each step with what was predicted and may stop the run (:data:`Monitor`)."""
     steps: list[ExecutedStep] = []
     state = {"history": history}
+    seen: dict[str, str] = {}
     names = tuple(allowed) if allowed is not None else env.domain.skill_names
 
     def make(skill: str) -> Callable[..., str]:
         def call(*args: object) -> str:
-            obs, info = env.step(SkillCall(skill, tuple(str(a) for a in args)))
+            sent = SkillCall(skill, tuple(str(a) for a in args))
+            obs, info = env.step(sent)
             state["history"] = state["history"].add(obs)
             step = ExecutedStep(
                 obs.skill or skill,
@@ -62,6 +72,11 @@ def execute(
             steps.append(step)
             if on_step:
                 on_step(step)
+            if monitor is not None:
+                surprise = monitor(sent, step, state["history"])
+                if surprise:
+                    seen["surprise"] = surprise
+                    raise StepFailed(surprise)
             if stop_on_failure and not step.success:
                 raise StepFailed(obs.message)
             return obs.message
@@ -76,4 +91,4 @@ def execute(
         time_limit_s=time_limit_s,
         expected=expected,
     )
-    return Execution(state["history"], steps, result)
+    return Execution(state["history"], steps, result, seen.get("surprise"))

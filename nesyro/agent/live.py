@@ -129,6 +129,14 @@ class LivePrinter:
         if not v.passed and v.feedback:
             self._print(f"{self._pad(node)}      feedback: ", _t(v.feedback))
 
+    def _on_replan(self, d: dict[str, Any]) -> None:
+        """A closed loop's re-entry after a surprise during execution."""
+        self._print(
+            _t(f"↺ surprise after {d['at']} executed calls: ", "bold yellow"),
+            _t(d["surprise"]),
+            _t(" — verifying and validating the rest from the current state"),
+        )
+
     def _on_refine(self, d: dict[str, Any]) -> None:
         node: PolicyNode = d["node"]
         self._print(

@@ -141,6 +141,7 @@ class MethodRegistry:
 
 METHODS = MethodRegistry()
 _NESYRO = "nesyro.agent.pipeline:NeSyRo.build"
+_CLOSED = "nesyro.agent.closed_loop:ClosedLoopNeSyRo.build"
 for _m in (
     Method("cap", "CaP", "Code as Policies: generate once, execute as written",
            "nesyro.agent.baselines:CodeAsPolicies.build"),
@@ -168,5 +169,14 @@ for _m in (
            "NeSyRo-Complete: plans on the hidden truth (upper bound)", _NESYRO,
            uses_csc=True, upper_bound=True, options=MappingProxyType({"oracle": True}),
            executes="validated"),
+    Method("nesyro-closed", "NeSyRo closed-loop",
+           "NeSyRo closed-loop: monitors execution and re-enters verification and validation "
+           "on a surprise", _CLOSED, uses_csc=True, executes="validated"),
+    Method("nesyro-closed-no-csc", "NeSyRo closed-loop w/o CSC",
+           "NeSyRo closed-loop without Common Sense Confidence (LC only)", _CLOSED,
+           options=MappingProxyType({"use_csc": False}), executes="validated"),
+    Method("nesyro-closed-no-lc", "NeSyRo closed-loop w/o LC",
+           "NeSyRo closed-loop without Logic Confidence (CSC only)", _CLOSED, uses_csc=True,
+           options=MappingProxyType({"use_lc": False}), executes="validated"),
 ):  # fmt: skip
     METHODS.register(_m)

@@ -107,10 +107,25 @@ class NeSyRoConfig:
 
 
 @dataclass
+class Rounds:
+    """One verification's rounds so far: what a closed loop's de-duplication reads."""
+
+    written: int = 0
+    fresh: int = 0  # rounds asked afresh (no previous code) after a repeat
+    programs: list[str] = field(default_factory=list)  # each failed round's code
+    feedbacks: list[str] = field(default_factory=list)  # and its violations
+
+
+@dataclass
 class NeSyRoEpisode(EpisodeContext):
     """The shared episode plus NeSyRo's own per-episode state."""
 
     probes_used: int = 0
+    #: π_main's calls executed so far (a closed loop re-enters after some; the paper's
+    #: NeSyRo executes once, so it stays empty there)
+    done: tuple[SkillCall, ...] = ()
+    rounds_used: int = 0  # verification rounds written this episode, every node's
+    fresh_rewrites: int = 0  # of those, asked afresh after a repeat (a closed loop's)
     tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
     refined: set[tuple[int, str]] = field(default_factory=set)  # (n, call) rewritten once
     lc_cache: LCCache = field(default_factory=LCCache)  # one hypothesis cache per episode
@@ -197,16 +212,24 @@ class NeSyRo:
         probe: bool,
         depth: int,
         parent: tuple[PolicyNode, int] | None = None,
+        node: PolicyNode | None = None,
+        feedback: str = "",
+        previous: str = "",
     ) -> PolicyNode:
-        """``parent``: the policy (and its call index) this probe serves."""
-        node = PolicyNode("probe" if probe else "main", goal, depth)
-        # in the tree from the start: an error later still leaves the tree of what ran
-        if parent is not None:
-            parent[0].probes.append((parent[1], node))
-        elif depth == 0 and not probe:
-            run.trace.root = node
+        """``parent``: the policy (and its call index) this probe serves. ``node``: a node
+        already in the tree to ground into (a closed loop's re-entry, asked with ``feedback``
+        on its ``previous`` program)."""
+        if node is None:
+            node = PolicyNode("probe" if probe else "main", goal, depth)
+            # in the tree from the start: an error later still leaves the tree of what ran
+            if parent is not None:
+                parent[0].probes.append((parent[1], node))
+            elif depth == 0 and not probe:
+                run.trace.root = node
         run.emit("policy", {"node": node})
-        verified = self.verification(run, node, goal, hint, probe=probe, frozen=())
+        verified = self.verification(
+            run, node, goal, hint, probe=probe, frozen=(), feedback=feedback, previous=previous
+        )
         if verified is None:
             node.status = PolicyStatus.VERIFICATION_FAILED
             return node
@@ -290,16 +313,22 @@ class NeSyRo:
                     (f"the probe '{probe_goal.text}' could not be grounded: {child.reason}"),
                 )
                 return node
-            run.execute(child, probe=True)
+            before = run.belief()
+            self._execute_probe(run, child)
             self._emit_observed(run, child, probe_goal)
-            verified = self._refine(run, node, goal, hint, probe, calls, n, code, val.feedback)
+            verified = self._refine(
+                run, node, goal, hint, probe, calls, n, code,
+                self._after_probe(run, val.feedback, before),
+            )
             if verified is None:
                 node.status = PolicyStatus.VERIFICATION_FAILED
                 return node
             spec, calls, code = verified
             lc_goal = hint if probe and hint else spec_goal(run.env.domain, spec)
         # what the execution of node.code may do, call by call
-        node.status, node.code, node.validated = PolicyStatus.GROUNDED, code, tuple(calls)
+        # after a re-entry the writer's code repeats what already ran: run only the rest
+        runs = calls_to_code(calls) if run.done and not probe else code
+        node.status, node.code, node.validated = PolicyStatus.GROUNDED, runs, tuple(calls)
         run.emit("grounded", {"node": node})
         return node
 
@@ -323,6 +352,25 @@ class NeSyRo:
             previous=code,
         )
 
+    # -- hooks a closed loop overrides (the paper's algorithm: these) ---------------------
+    def _execute_probe(self, run: NeSyRoEpisode, child: PolicyNode) -> None:
+        """Run a grounded probe to its end."""
+        run.execute(child, probe=True)
+
+    def _after_probe(self, run: NeSyRoEpisode, feedback: str, before: Belief) -> str:
+        """The refinement's feedback after a probe ran: the validation's, as the paper has it."""
+        return feedback
+
+    def _may_write(self, run: NeSyRoEpisode, rounds: Rounds) -> bool:
+        """Whether verification may ask for another round: ``max_verify_rounds`` per attempt."""
+        return rounds.written < self.config.max_verify_rounds
+
+    def _repair_input(
+        self, run: NeSyRoEpisode, rounds: Rounds, feedback: str, previous: str
+    ) -> tuple[str, str]:
+        """The next repair's (feedback, previous code): Z3's violations on the last program."""
+        return feedback, previous
+
     # -- Neuro_symbolic_Verification -------------------------------------------------------
     def verification(
         self,
@@ -340,31 +388,37 @@ class NeSyRo:
         arities = domain.skill_arities()
         names = [o.name for o in (*domain.constants, *run.objects)]
         belief = run.belief()
-        for attempt in range(self.config.max_verify_rounds):
+        done = () if probe else run.done  # executed already: the writer keeps them, Z3 skips
+        asked = (*done, *frozen)
+        rounds = Rounds()
+        attempt = 1 if done else 0  # a re-entry is a re-plan: the writer has written before
+        while self._may_write(run, rounds):
             request = WriteRequest(
                 instruction=goal,
                 domain=domain,
                 objects=run.objects,
                 belief=belief,
-                frozen=frozen,
+                frozen=asked,
                 feedback=feedback,
                 previous_code=previous,
                 probe=probe,
                 goal_hint=hint,
                 attempt=attempt,
-                prompt=run.prompt(domain, goal, belief, frozen, feedback, previous),
+                prompt=run.prompt(domain, goal, belief, asked, feedback, previous),
             )
             try:
                 result = run.write(request)
             except WriterError as e:
                 node.rounds.append(
-                    VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(frozen))
+                    VerificationRound(attempt, "", "", False, str(e), self.writer.name, len(asked))
                 )
                 node.reason = str(e)
                 run.emit("round", {"node": node})
                 return None
+            rounds.written += 1
+            run.rounds_used += 1
             problem, spec, calls = self._check(
-                run, domain, arities, names, belief, result.code, result.spec_json, frozen
+                run, domain, arities, names, belief, result.code, result.spec_json, asked, done
             )
             if problem is None and probe and hint:
                 problem = knowledge_gaps(domain, run.objects, belief, calls, hint)
@@ -376,15 +430,20 @@ class NeSyRo:
                     problem is None,
                     problem or "",
                     result.writer,
-                    len(frozen),
+                    len(asked),
                 )
             )
             run.emit("round", {"node": node})
             if problem is None and spec is not None:
                 return spec, calls, result.code
-            feedback, previous = problem or "", result.code
+            rounds.programs.append(result.code)
+            rounds.feedbacks.append(problem or "")
+            feedback, previous = self._repair_input(run, rounds, problem or "", result.code)
+            attempt += 1
         node.reason = (
-            f"verification failed after {self.config.max_verify_rounds} rounds: {feedback}"
+            f"verification failed after {rounds.written} rounds: {feedback}"
+            if rounds.written
+            else "not verified: the episode's budget of verification rounds is spent"
         )
         return None
 
@@ -398,7 +457,10 @@ class NeSyRo:
         code: str,
         spec_json: str,
         frozen: tuple[SkillCall, ...],
+        done: tuple[SkillCall, ...] = (),
     ) -> tuple[str | None, TaskSpec | None, list[SkillCall]]:
+        """The problem with a written round (None: it verifies), its spec, and its calls after
+        the ``done`` prefix (what is left to run; the frozen prefix starts with ``done``)."""
         try:
             calls = list(parse_policy(code, arities, names).calls)
         except PolicyError as e:
@@ -412,12 +474,13 @@ class NeSyRo:
                 None,
                 calls,
             )
+        calls = calls[len(done) :]
         try:
             spec = TaskSpec.parse_json(spec_json)
         except SpecError as e:
             return str(e), None, calls
         with run.trace.costs.timed("z3"):
-            v = verify(domain, run.objects, belief, spec, calls)
+            v = verify(domain, run.objects, belief, spec, calls, done=done)
         run.trace.costs.z3_checks += v.z3_checks
         if not v.ok:
             return v.feedback(), spec, calls

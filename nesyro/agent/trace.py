@@ -122,6 +122,8 @@ class PolicyNode:
     #: the calls verification and validation passed: a grounded node's execution may make
     #: exactly these, in order (serialised as ``calls``)
     validated: tuple[SkillCall, ...] = ()
+    #: a closed loop's re-entries after this node's execution met a surprise (in order)
+    replans: list[Replan] = field(default_factory=list)
 
     @property
     def calls(self) -> list[str]:
@@ -133,12 +135,30 @@ class PolicyNode:
         del d["validated"]
         d["calls"] = self.calls
         d["probes"] = [{"at": n, "policy": child.to_json()} for n, child in self.probes]
+        d["replans"] = [
+            {"at": r.at, "surprise": r.surprise, "policy": r.policy.to_json()}
+            for r in self.replans
+        ]
         return d
 
     def walk(self) -> Iterator[PolicyNode]:
+        """This node, its probes and its re-entries, depth first."""
         yield self
         for _, child in self.probes:
             yield from child.walk()
+        for r in self.replans:
+            yield from r.policy.walk()
+
+
+@dataclass(frozen=True)
+class Replan:
+    """A closed loop's re-entry: after ``at`` executed calls of π_main, ``surprise`` (what the
+    observation showed against the model's prediction) sent it back through verification and
+    validation from the current state; ``policy`` is the node it grounded for the rest."""
+
+    at: int
+    surprise: str
+    policy: PolicyNode
 
 
 @dataclass(frozen=True)
@@ -178,6 +198,9 @@ class EpisodeTrace:
     error: str = ""
     costs: Costs = field(default_factory=Costs)
     wall_seconds: float = 0.0
+    #: how a closed loop spent its per-episode budgets ({} for the others): verification rounds,
+    #: re-entries, fresh rewrites, probes — each ``used`` of ``budget``
+    budget: dict[str, dict[str, int]] = field(default_factory=dict)
 
     @property
     def judged(self) -> bool:

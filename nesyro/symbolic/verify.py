@@ -557,8 +557,13 @@ def verify(
     calls: Sequence[SkillCall],
     *,
     limits: VerifyLimits = DEFAULT_LIMITS,
+    done: Sequence[SkillCall] = (),
 ) -> Verification:
     """Ψ_veri: every violation of ``spec`` by ``calls`` from ``belief``, first fault first.
+
+    ``done``: calls already executed this episode (``belief`` is what is known after them), so
+    a closed loop verifies only the rest of its program: an ``order`` constraint an executed
+    call met stays met, and ``max_calls`` counts the executed calls too.
 
     Never raises on what an LLM wrote: a bound hit (see :class:`VerifyLimits`) or a Z3
     ``unknown`` is a failed Verification with ``outcome`` ``timeout``/``too_large``/``error``."""
@@ -617,6 +622,10 @@ def verify(
             )
         )
         seen: set[tuple[str, ...]] = set()  # shared-variable values of earlier `before` calls
+        for c in done:
+            got = before.match(c)
+            if got is not None:
+                seen.add(tuple(got[v] for v in shared))
         for i, c in enumerate(calls):
             env = after.match(c)
             if env is not None and tuple(env[v] for v in shared) not in seen:
@@ -639,12 +648,14 @@ def verify(
                     f"forbidden[{j}]: {pat}",
                     f"{ref(i)} is forbidden by the spec (forbidden[{j}]: {pat})",
                 )
-    if spec.max_calls is not None and n > spec.max_calls:
-        m = spec.max_calls
+    if spec.max_calls is not None and n and n + len(done) > spec.max_calls:
+        m = max(0, spec.max_calls - len(done))  # the first call over the limit
         add(
             m,
-            f"max_calls: {m}",
-            f"the code makes {n} calls but the spec allows at most {m} (max_calls); "
+            f"max_calls: {spec.max_calls}",
+            f"the code makes {n + len(done)} calls"
+            + (f" ({len(done)} already executed)" if done else "")
+            + f" but the spec allows at most {spec.max_calls} (max_calls); "
             f"{ref(m)} is the first over the limit",
         )
 

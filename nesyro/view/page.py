@@ -199,6 +199,15 @@ def _node(
         "timeline": timeline,
         "orphan_probes": orphans,
         "executed": [_step(s, embed, base) for s in node.get("executed", [])],
+        # a closed loop's re-entries: what surprised it, then the node it grounded for the rest
+        "replans": [
+            {
+                "at": int(r.get("at", 0)),
+                "surprise": r.get("surprise", ""),
+                "policy": _node(r["policy"], embed, base, counter),
+            }
+            for r in node.get("replans", [])
+        ],
     }
 
 

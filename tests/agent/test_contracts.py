@@ -40,6 +40,13 @@ PAPER_ROWS = {
     "nesyro-no-csc": "NeSyRo w/o CSC",
     "nesyro-complete": "NeSyRo-Complete",
 }
+#: beyond the paper: the closed loop (issue 21), after the paper's rows
+ROWS = {
+    **PAPER_ROWS,
+    "nesyro-closed": "NeSyRo closed-loop",
+    "nesyro-closed-no-csc": "NeSyRo closed-loop w/o CSC",
+    "nesyro-closed-no-lc": "NeSyRo closed-loop w/o LC",
+}
 
 
 @pytest.fixture(scope="module")
@@ -53,10 +60,10 @@ def build(method: str, writer: Any) -> Agent:
 
 # -- the registry ------------------------------------------------------------------------------
 def test_the_registry_lists_the_papers_methods_in_its_row_order() -> None:
-    assert METHODS.ids() == tuple(PAPER_ROWS)
-    assert {m.id: m.paper_name for m in METHODS} == PAPER_ROWS
+    assert METHODS.ids() == tuple(ROWS)
+    assert {m.id: m.paper_name for m in METHODS} == ROWS
     assert [m for m in METHODS.ids() if needs_csc(m)] == [
-        "nesyro", "nesyro-no-lc", "nesyro-complete",
+        "nesyro", "nesyro-no-lc", "nesyro-complete", "nesyro-closed", "nesyro-closed-no-lc",
     ]  # fmt: skip
     assert [m.id for m in METHODS if m.upper_bound] == ["nesyro-complete"]
     assert available_methods() == METHODS.ids() == parse_methods("all")

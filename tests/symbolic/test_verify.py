@@ -193,6 +193,29 @@ def test_order_violation_alone() -> None:
     assert [x.call_index for x in v.violations] == [1], "?d must bind the same drawer"
 
 
+def test_executed_calls_keep_an_order_met_and_count_toward_max_calls() -> None:
+    """A closed loop verifies only the rest of its program (``done``: already executed): an
+    order an executed call met stays met, with ``?d`` bound as before; max_calls counts both."""
+    ep = episode("interaction-one")
+    d = next(x for x in DRAWERS if x not in locked(ep))
+    other = next(x for x in DRAWERS if x != d)
+    spec = TaskSpec(
+        goal=(f"drawer_open({d})",),
+        order=(Order(before="check_lock(?d)", after="open_drawer(?d)"),),
+    )
+    rest = [_call(f"open_drawer({d})", 1)]
+    assert not verify(ep.env.domain, ep.env.objects, ep.belief, spec, rest).ok
+    done = (SkillCall("check_lock", (d,)),)
+    assert verify(ep.env.domain, ep.env.objects, ep.belief, spec, rest, done=done).ok
+    wrong = (SkillCall("check_lock", (other,)),)
+    assert not verify(ep.env.domain, ep.env.objects, ep.belief, spec, rest, done=wrong).ok
+    capped = spec.model_copy(update={"max_calls": 1})
+    v = verify(ep.env.domain, ep.env.objects, ep.belief, capped, rest, done=done)
+    (bad,) = v.violations
+    assert bad.constraint == "max_calls: 1" and "1 already executed" in bad.message
+    assert bad.call_index == 0
+
+
 @pytest.mark.parametrize(
     ("call", "expected"),
     [

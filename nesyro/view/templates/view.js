@@ -181,7 +181,14 @@
       n.orphan_probes.length ? h("div", { class: "probes orphan" }, n.orphan_probes.map(node))
         : null,
       n.executed.length && !isMain ? h("div", { class: "probe-observed" },
-        h("strong", { text: "what the probe observed" }), steps(n.executed, "compact")) : null);
+        h("strong", { text: "what the probe observed" }), steps(n.executed, "compact")) : null,
+      (n.replans || []).length ? h("div", { class: "replans" }, n.replans.map(function (r, i) {
+        return h("section", { class: "replan", "data-replan": i, "data-at": r.at },
+          h("p", { class: "surprise" }, badge("re-entry " + (i + 1), "probe"), " after " +
+            r.at + " executed call" + (r.at === 1 ? "" : "s") + ": ",
+            h("span", { text: r.surprise })),
+          node(r.policy));
+      })) : null);
     return el;
   }
 
