@@ -867,7 +867,10 @@ def instruction_objects(request: WriteRequest) -> tuple[str, ...]:
 def new_instruction_over_observation(request: WriteRequest) -> Mistake | None:
     """Take the instruction's words over the observation: for the objects they pick out, what
     the observation reports about their hidden properties, where it differs from the naive
-    default, is disregarded ("a drawer" is any drawer, whether or not it is seen locked)."""
+    default, is disregarded ("a drawer" is any drawer, whether or not it is seen locked).
+
+    A fact the feedback names is not disregarded afresh: whether a repair mends a named
+    mistake is ``fix_named``'s draw on the inherited one, which a new draw must not undo."""
     from nesyro.symbolic.domain import naive_completion
 
     named = set(instruction_objects(request))
@@ -879,8 +882,11 @@ def new_instruction_over_observation(request: WriteRequest) -> Mistake | None:
     }
     hidden = _hidden(request) - stated
     atoms = sorted(a for a in (*b.true, *b.false) if a.predicate in hidden and named & set(a.args))
+    said = request.feedback.lower()
     values = []
     for a in atoms:
+        if str(a).lower() in said:
+            continue
         default = a in naive_completion(request.domain, b.true - {a}, [a])
         if (b.value(a) is Truth.TRUE) != default:
             values.append((a, Truth.UNKNOWN))

@@ -287,6 +287,29 @@ def test_instruction_over_observation_opens_a_drawer_seen_locked(
     assert forced >= 2
 
 
+def test_instruction_over_observation_never_disregards_a_fact_the_feedback_names(
+    offline: OfflineWriter, planner: FastDownward
+) -> None:
+    """Whether a repair mends a named misreading is ``fix_named``'s draw; a fresh draw of the
+    same kind must not disregard the fact again (fails if the feedback is not read)."""
+    checked = 0
+    for seed in range(1000, 1008):
+        req = first_write(planner, offline, "interaction-one", "complete", seed)
+        locked = sorted(a for a in req.belief.true if a.predicate == "locked")
+        if not locked:
+            continue
+        said = "- the belief says " + ", ".join(map(str, locked))
+        named = dataclasses.replace(req, feedback=said)
+        assert mk.new_instruction_over_observation(req) is not None
+        m = mk.new_instruction_over_observation(named)
+        assert m is None or not {str(a) for a in locked} & set(m.marks)
+        f = FaultInjector(offline, seed=0, profile=only("instruction_over_observation"))
+        out = f.write(named)
+        assert not any(c.args[0] in {a.args[0] for a in locked} for c in calls(named, out.code))
+        checked += 1
+    assert checked >= 2
+
+
 # -- repair ------------------------------------------------------------------------------
 def _two_slips(offline: OfflineWriter, planner: FastDownward, **kw: float):
     req = first_write(planner, offline, "longhorizon-dice", "complete", 1003)
