@@ -11,6 +11,11 @@ README reports.
 
     python benchmarks/bench_closed_loop.py --env tabletop --seeds 1000-1009 --json abl.json
     python benchmarks/bench_closed_loop.py --env realworld --faults mild --levels high,low
+    python benchmarks/bench_closed_loop.py --db results.sqlite     # judge a stored sweep
+
+``--db`` reads a ``nesyro bench`` database instead of running: per level × task type, whether
+``nesyro-closed`` is at or above every baseline there, its documented IA, and its High beside
+its Complete per task type (issue 21's done criteria, printed, not asserted).
 """
 
 from __future__ import annotations
@@ -171,6 +176,79 @@ def table(summary: dict[str, Any], levels: list[str], title: str) -> Table:
     return t
 
 
+BASELINES = ("cap", "lemur", "codesift", "llm-planner", "autogen")
+
+
+def judge(path: str, method: str = "nesyro-closed") -> dict[str, Any]:
+    """Issue 21's criteria on a stored sweep: cells where ``method`` ≥ every baseline, its
+    documented IA, its aggregate SR per level beside the best baseline's, and its High vs
+    Complete per task type."""
+    from nesyro.bench.store import Store
+
+    acc: dict[tuple[str, str, str], list[int]] = defaultdict(list)
+    ia: dict[str, list[int]] = defaultdict(list)
+    with Store(path, readonly=True) as store:
+        for r in store.rows():
+            acc[(r["method"], r["level"], r["task_type"])].append(int(r["sr"]))
+            ia[r["method"]].append((r["ia"] or 0) - (r["ia_undoc"] or 0))
+    sr = {k: 100.0 * sum(v) / len(v) for k, v in acc.items()}
+    cells = sorted({(lv, tt) for (m, lv, tt) in acc if m == method})
+    present = [b for b in BASELINES if any(k[0] == b for k in acc)]
+    rows = []
+    for lv, tt in cells:
+        best = max((sr[(b, lv, tt)] for b in present if (b, lv, tt) in sr), default=None)
+        rows.append({"level": lv, "task_type": tt, "closed": sr[(method, lv, tt)],
+                     "best_baseline": best,
+                     "at_or_above": best is None or sr[(method, lv, tt)] >= best})  # fmt: skip
+    levels = sorted({lv for lv, _ in cells})
+
+    def level_sr(m: str, lv: str) -> float | None:
+        xs = [x for (mm, ll, _), v in acc.items() if mm == m and ll == lv for x in v]
+        return 100.0 * sum(xs) / len(xs) if xs else None
+
+    by_level = {lv: {"closed": level_sr(method, lv),
+                     "best_baseline": max((x for b in present
+                                           if (x := level_sr(b, lv)) is not None), default=None)}
+                for lv in levels}  # fmt: skip
+    gap = {
+        tt: {"complete": sr.get((method, "complete", tt)), "high": sr.get((method, "high", tt))}
+        for _, tt in cells
+    }
+    return {
+        "method": method,
+        "baselines": present,
+        "cells_at_or_above": sum(r["at_or_above"] for r in rows),
+        "cells": len(rows),
+        # the partially observable levels' cells (High, Low, Stochastic): the README's "of 12"
+        "partial_cells_at_or_above": sum(
+            r["at_or_above"] for r in rows if r["level"] != "complete"
+        ),
+        "partial_cells": sum(r["level"] != "complete" for r in rows),
+        "documented_IA": sum(ia[method]),
+        "by_level": by_level,
+        "high_vs_complete": gap,
+        "rows": rows,
+    }
+
+
+def print_judgement(j: dict[str, Any]) -> None:
+    print(f"{j['method']} ≥ every baseline ({', '.join(j['baselines'])}) in "
+          f"{j['cells_at_or_above']} of {j['cells']} level × task-type cells "
+          f"({j['partial_cells_at_or_above']} of the {j['partial_cells']} partially observable "
+          f"ones); documented IA {j['documented_IA']}")  # fmt: skip
+    for r in j["rows"]:
+        mark = "" if r["at_or_above"] else "   ← below"
+        print(f"  {r['level']:<10} {r['task_type']:<24} {r['closed']:5.1f} vs best baseline "
+              f"{r['best_baseline']:5.1f}{mark}")  # fmt: skip
+    for lv, v in j["by_level"].items():
+        print(f"  {lv:<10} all task types: {v['closed']:.1f} vs best baseline "
+              f"{v['best_baseline']:.1f}")  # fmt: skip
+    for tt, v in j["high_vs_complete"].items():
+        if v["complete"] is not None and v["high"] is not None:
+            print(f"  {tt:<24} High {v['high']:.1f} vs Complete {v['complete']:.1f} "
+                  f"(gap {v['complete'] - v['high']:.1f})")  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     from nesyro.bench.suite import parse_seeds
 
@@ -182,7 +260,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--faults", default="llm", help="the writer's mistake profile")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--json", help="write the summary here")
+    p.add_argument("--db", help="judge this stored sweep instead of running")
+    p.add_argument("--method", default="nesyro-closed", help="the method --db judges")
     a = p.parse_args(argv)
+    if a.db:
+        j = judge(a.db, a.method)
+        print_judgement(j)
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump(j, f, indent=2)
+        return 0
     levels = [x.strip() for x in a.levels.split(",") if x.strip()]
     variants = [x.strip() for x in a.variants.split(",") if x.strip()]
     bad = [x for x in levels if x not in LEVELS] + [x for x in variants if x not in VARIANTS]

@@ -60,3 +60,36 @@ def test_a_run_prints_the_table_and_writes_the_json(tmp_path: Path, capsys) -> N
     assert data["variants"]["closed"]["episodes"] == 8 == len(data["rows"]) / 2
     assert "cells below closed" in capsys.readouterr().out
     assert bcl.main(["--levels", "sometimes"]) == 2
+
+
+def test_judge_reads_a_stored_sweep(tmp_path: Path) -> None:
+    from nesyro.bench.store import EpisodeResult, Store
+    from nesyro.bench.suite import EpisodeKey
+
+    # (method, level, task type, successes out of 2, documented IA)
+    cells = [
+        ("nesyro-closed", "complete", "Long-Horizon", 2, 0),
+        ("nesyro-closed", "high", "Long-Horizon", 1, 1),
+        ("nesyro-closed", "high", "Object Relocation", 2, 0),
+        ("autogen", "complete", "Long-Horizon", 2, 3),
+        ("autogen", "high", "Long-Horizon", 2, 0),
+        ("autogen", "high", "Object Relocation", 0, 0),
+    ]
+    path = tmp_path / "s.sqlite"
+    with Store(path) as store:
+        for method, level, tt, wins, ia in cells:
+            for seed in range(2):
+                trace = {"success": seed < wins, "irreversible_actions": ia if seed == 0 else 0,
+                         "irreversible_undocumented": 0}  # fmt: skip
+                store.add(EpisodeResult(
+                    key=EpisodeKey(method, "tabletop", tt, level, seed, 0.0), task_type=tt,
+                    writer="w", csc_model=None, epsilon=None, status="ok", trace=trace,
+                ))  # fmt: skip
+    j = bcl.judge(str(path))
+    assert (j["cells_at_or_above"], j["cells"]) == (2, 3)
+    assert (j["partial_cells_at_or_above"], j["partial_cells"]) == (1, 2)
+    below = [r for r in j["rows"] if not r["at_or_above"]]
+    assert [(r["level"], r["task_type"]) for r in below] == [("high", "Long-Horizon")]
+    assert j["documented_IA"] == 1 and j["baselines"] == ["autogen"]
+    assert j["high_vs_complete"]["Long-Horizon"] == {"complete": 100.0, "high": 50.0}
+    assert j["by_level"]["high"] == {"closed": 75.0, "best_baseline": 50.0}
