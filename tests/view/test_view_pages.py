@@ -152,6 +152,34 @@ def test_refinements_show_their_frozen_prefix(
         assert r["frozen"] == str(n) and f"refinement from call {n}" in r["title"]
 
 
+def test_a_closed_loops_re_entries_show_their_surprise_and_their_policy(
+    page_of: Any, tmp_path: Path, view_planner: Any
+) -> None:
+    from nesyro.agent.build import make_agent
+    from nesyro.envs.registry import make
+    from nesyro.offline.writer import OfflineWriter
+
+    agent = make_agent("nesyro-closed-no-csc", writer=OfflineWriter(view_planner),
+                       planner=view_planner, csc=None)  # fmt: skip
+    data = None
+    for seed in range(1000, 1012):  # actuation noise makes an action fail, so it re-enters
+        t = agent.run(make("tabletop"), "relocation-tomatoes", "complete", seed, 0.35)
+        if t.root is not None and t.root.replans:
+            data = json.loads(t.dumps())
+            break
+    assert data is not None, "no episode re-entered"
+    page = page_of(write(tmp_path, "closed.html", trace_page(data)))
+    shown = page.eval_on_selector_all(
+        ".replan",
+        """els => els.map(e => ({at: Number(e.dataset.at),
+            surprise: e.querySelector('.surprise-text').textContent,
+            kind: e.querySelector(':scope > .node').dataset.kind}))""",
+    )
+    assert shown == [
+        {"at": r["at"], "surprise": r["surprise"], "kind": "main"} for r in data["root"]["replans"]
+    ]
+
+
 def test_trajectory_lists_what_each_step_observed(
     page_of: Any, trace_file: Path, probe_trace: dict
 ) -> None:

@@ -186,7 +186,7 @@
         return h("section", { class: "replan", "data-replan": i, "data-at": r.at },
           h("p", { class: "surprise" }, badge("re-entry " + (i + 1), "probe"), " after " +
             r.at + " executed call" + (r.at === 1 ? "" : "s") + ": ",
-            h("span", { text: r.surprise })),
+            h("span", { class: "surprise-text", text: r.surprise })),
           node(r.policy));
       })) : null);
     return el;
