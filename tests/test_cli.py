@@ -237,7 +237,9 @@ def test_methods_lists_the_registry() -> None:
     assert res.returncode == 0, res.stderr
     data = json.loads(res.stdout)["methods"]
     assert [m["id"] for m in data] == list(METHODS.ids())
-    assert {m["id"] for m in data if m["uses_csc"]} == {"nesyro", "nesyro-no-lc", "nesyro-complete"}
+    assert {m["id"] for m in data if m["uses_csc"]} == {
+        "nesyro", "nesyro-no-lc", "nesyro-complete", "nesyro-closed", "nesyro-closed-no-lc",
+    }  # fmt: skip
     assert next(m for m in data if m["id"] == "codesift")["paper_name"] == "CaP w/ CodeSift"
     assert "LLM-Planner" in run("methods").stdout
     executes = {m["id"]: m["executes"] for m in data}
