@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 from typing import TYPE_CHECKING
 
 from nesyro.agent.execute import Monitor
@@ -140,21 +141,14 @@ class ClosedLoopNeSyRo(NeSyRo):
 
     @classmethod
     def build(cls, parts: AgentParts, method: Method) -> ClosedLoopNeSyRo:
-        """The registry's builder: ``options["closed"]`` is the :class:`ClosedLoopConfig`,
-        the other options override :class:`NeSyRoConfig` fields."""
+        """The registry's builder: ``options["closed"]`` is the :class:`ClosedLoopConfig`;
+        the rest is :meth:`NeSyRo.build`'s (overrides of :class:`NeSyRoConfig` fields)."""
         options = dict(method.options)
         closed = options.pop("closed", ClosedLoopConfig())
-        config = replace(parts.config or NeSyRoConfig(), **options)
-        return cls(
-            parts.writer,
-            parts.planner,
-            parts.csc,
-            config,
-            parts.on_event,
-            parts.feedback,
-            method.id,
-            closed,
-        )
+        agent = super().build(parts, replace(method, options=MappingProxyType(options)))
+        assert isinstance(agent, ClosedLoopNeSyRo)
+        agent.closed = closed
+        return agent
 
     # -- the episode -------------------------------------------------------------------------
     def _episode(self, run: NeSyRoEpisode) -> None:

@@ -131,11 +131,10 @@ def test_the_papers_nesyro_is_unchanged_by_the_closed_loop(fd: FastDownward) -> 
 
 
 # -- repairs that make progress ------------------------------------------------------------
-class StubbornWriter:
-    """Stands for an LLM that, asked to mend its program, hands back the same broken one: the
-    offline writer's answer minus its last call, except when asked afresh (no previous code)."""
+class Recording:
+    """Keeps every request the offline writer answers."""
 
-    name = "stubborn"
+    name = "offline"
 
     def __init__(self, fd: FastDownward) -> None:
         self.inner = OfflineWriter(fd)
@@ -143,7 +142,17 @@ class StubbornWriter:
 
     def write(self, request: WriteRequest) -> WriteResult:
         self.requests.append(request)
-        good = self.inner.write(request)
+        return self.inner.write(request)
+
+
+class StubbornWriter(Recording):
+    """Stands for an LLM that, asked to mend its program, hands back the same broken one: the
+    offline writer's answer minus its last call, except when asked afresh (no previous code)."""
+
+    name = "stubborn"
+
+    def write(self, request: WriteRequest) -> WriteResult:
+        good = super().write(request)
         if request.attempt > 0 and not request.previous_code:
             return good
         lines = good.code.rstrip("\n").splitlines()
@@ -177,20 +186,6 @@ def test_the_episode_budget_bounds_every_round(fd: FastDownward) -> None:
 
 
 # -- confirmed sensing ---------------------------------------------------------------------
-class Recording:
-    """Keeps every request the offline writer answers."""
-
-    name = "offline"
-
-    def __init__(self, fd: FastDownward) -> None:
-        self.inner = OfflineWriter(fd)
-        self.requests: list[WriteRequest] = []
-
-    def write(self, request: WriteRequest) -> WriteResult:
-        self.requests.append(request)
-        return self.inner.write(request)
-
-
 def test_the_refinement_after_a_probe_is_told_what_it_observed(fd: FastDownward) -> None:
     said, unsaid, probed = [], [], 0
     for seed in range(1000, 1006):
