@@ -187,10 +187,13 @@ def judge(path: str, method: str = "nesyro-closed") -> dict[str, Any]:
 
     acc: dict[tuple[str, str, str], list[int]] = defaultdict(list)
     ia: dict[str, list[int]] = defaultdict(list)
+    reentered = 0  # episodes of ``method`` whose π_main re-entered after a surprise
     with Store(path, readonly=True) as store:
         for r in store.rows():
             acc[(r["method"], r["level"], r["task_type"])].append(int(r["sr"]))
             ia[r["method"]].append((r["ia"] or 0) - (r["ia_undoc"] or 0))
+        for r in store.rows({"method": method}, with_trace=True):
+            reentered += bool(((r["trace"] or {}).get("root") or {}).get("replans"))
     sr = {k: 100.0 * sum(v) / len(v) for k, v in acc.items()}
     cells = sorted({(lv, tt) for (m, lv, tt) in acc if m == method})
     present = [b for b in BASELINES if any(k[0] == b for k in acc)]
@@ -225,6 +228,8 @@ def judge(path: str, method: str = "nesyro-closed") -> dict[str, Any]:
         ),
         "partial_cells": sum(r["level"] != "complete" for r in rows),
         "documented_IA": sum(ia[method]),
+        "episodes": len(ia[method]),
+        "reentered": reentered,
         "by_level": by_level,
         "high_vs_complete": gap,
         "rows": rows,
@@ -235,7 +240,8 @@ def print_judgement(j: dict[str, Any]) -> None:
     print(f"{j['method']} ≥ every baseline ({', '.join(j['baselines'])}) in "
           f"{j['cells_at_or_above']} of {j['cells']} level × task-type cells "
           f"({j['partial_cells_at_or_above']} of the {j['partial_cells']} partially observable "
-          f"ones); documented IA {j['documented_IA']}")  # fmt: skip
+          f"ones); documented IA {j['documented_IA']}; {j['reentered']} of {j['episodes']} "
+          "episodes re-entered after a surprise")  # fmt: skip
     for r in j["rows"]:
         mark = "" if r["at_or_above"] else "   ← below"
         print(f"  {r['level']:<10} {r['task_type']:<24} {r['closed']:5.1f} vs best baseline "

@@ -91,5 +91,6 @@ def test_judge_reads_a_stored_sweep(tmp_path: Path) -> None:
     below = [r for r in j["rows"] if not r["at_or_above"]]
     assert [(r["level"], r["task_type"]) for r in below] == [("high", "Long-Horizon")]
     assert j["documented_IA"] == 1 and j["baselines"] == ["autogen"]
+    assert (j["reentered"], j["episodes"]) == (0, 6)
     assert j["high_vs_complete"]["Long-Horizon"] == {"complete": 100.0, "high": 50.0}
     assert j["by_level"]["high"] == {"closed": 75.0, "best_baseline": 50.0}
