@@ -292,6 +292,14 @@ def run_cmd(
     lc: Annotated[
         str, typer.Option("--lc", help="LC mode: paper, strict or probabilistic")
     ] = "strict",
+    csc_rule: Annotated[
+        str,
+        typer.Option(
+            "--csc-rule",
+            help="how CSC decides: risk (per-episode risk control, no veto on calls that "
+            "cannot harm) or paper (the paper's per-call ε)",
+        ),
+    ] = "risk",
     no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
     trace: Annotated[str | None, typer.Option(help="write the whole trace as JSON here")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print only the summary")] = False,
@@ -347,6 +355,7 @@ def run_cmd(
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
     from nesyro.agent.build import make_agent
+    from nesyro.agent.calibrate import CSC_RULES
     from nesyro.agent.csc import CommonSenseConfidence
     from nesyro.agent.demos import DemoRetriever
     from nesyro.agent.live import LivePrinter
@@ -365,6 +374,8 @@ def run_cmd(
         _fail(f"unknown method {method!r}; methods are: {', '.join(METHODS.ids())}")
     if lc not in LC_MODES:
         _fail(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
+    if csc_rule not in CSC_RULES:
+        _fail(f"unknown CSC rule {csc_rule!r}; rules are: {', '.join(CSC_RULES)}")
     if instruction is not None and not instruction.strip():
         _fail("--instruction is empty")
     try:
@@ -420,6 +431,7 @@ def run_cmd(
             max_depth=3 if run_s.max_depth is None else run_s.max_depth,
             max_probes=12 if run_s.max_probes is None else run_s.max_probes,
             lc=lc,
+            csc_rule=csc_rule,
         ),
         on_event=(lambda k, d: printer(k, d) if k == "done" else None) if quiet else printer,
         feedback=backends.feedback if settings.llm.writer != "offline" else None,
@@ -557,13 +569,35 @@ def calibrate_cmd(
     faults: Annotated[
         str, typer.Option(help="writer mistakes in episodes: " + FAULTS_HELP)
     ] = "llm",
+    risk: Annotated[
+        bool,
+        typer.Option(
+            "--risk/--no-risk",
+            help="also choose the risk rule's threshold by conformal risk control on NeSyRo "
+            "episodes at every level (the default rule; --no-risk keeps the file's)",
+        ),
+    ] = True,
+    alpha: Annotated[
+        float,
+        typer.Option(help="risk rule: bound on the share of episodes with a harm CSC let through"),
+    ] = 0.05,
+    risk_episodes: Annotated[
+        int | None,
+        typer.Option(help="risk rule: episodes per level (default: two per task)"),
+    ] = None,
+    keep_epsilon: Annotated[
+        bool,
+        typer.Option("--keep-epsilon", help="keep the file's ε and scores; calibrate λ only"),
+    ] = False,
 ) -> None:
-    """Set ε on calibration seeds: CSC of grounded skills, conformal threshold (or quartile)."""
+    """Set CSC's thresholds on calibration seeds: ε (the paper's per-call rule: conformal or
+    quartile of grounded skills' scores) and λ (the risk rule: conformal risk control of
+    harmful episodes); both are reported and written to one file."""
     if outcomes not in ("model", "world"):
         _fail(f"--outcomes must be model or world, not {outcomes!r}")
         return
     from nesyro.agent.build import default_csc, default_writer, make_agent
-    from nesyro.agent.calibrate import calibrate, calibrate_on_episodes, epsilon_path
+    from nesyro.agent.calibrate import calibrate_risk, epsilon_path, read_risks_data
     from nesyro.agent.pipeline import NeSyRoConfig
     from nesyro.llm.scoring import ScorerUnavailable
     from nesyro.offline.profiles import parse_faults
@@ -581,6 +615,10 @@ def calibrate_cmd(
             raise ValueError("--outcomes model is for walks: episodes judge each call by what "
                              "executing it did in the world; drop --outcomes or use --source walks")
         parse_faults(faults)
+        if not 0.0 < alpha < 1.0:
+            raise ValueError(f"--alpha must be in (0, 1), got {alpha}")
+        if risk_episodes is not None and risk_episodes < 1:
+            raise ValueError(f"--risk-episodes must be at least 1, got {risk_episodes}")
         path = output or str(epsilon_path(env))
         # walks follow optimal plans; episodes run NeSyRo on the benchmark's planner (the
         # optimal configuration lacks features LC's problems use)
@@ -591,10 +629,65 @@ def calibrate_cmd(
     except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
         _fail(str(e))
         return
+    from pathlib import Path
+
+    previous: dict[str, Any] = {}
+    if Path(path).is_file():
+        try:
+            previous = json.loads(Path(path).read_text("utf-8"))
+        except ValueError:
+            previous = {}
+    if keep_epsilon and "epsilon" not in previous:
+        _fail(f"--keep-epsilon: {path} holds no ε to keep; calibrate without it first")
+        return
+    data: dict[str, Any] = dict(previous)
+    if not keep_epsilon:
+        result = _calibrate_epsilon(environment, csc, planner, how, probes, outcomes,
+                                    walk_levels, faults)
+        _print_epsilon(env, result)
+        risks = data.get("risk") if isinstance(data.get("risk"), dict) else {}
+        data = json.loads(result.to_json())
+        data["risk"] = risks
+    if risk:
+        episode_planner = planner if how == "episodes" else FastDownward(timeout_s=30.0)
+        with err.status("running risk-calibration episodes …") as status:
+            rc = calibrate_risk(
+                environment,
+                lambda seed: make_agent(
+                    "nesyro", writer=default_writer(episode_planner, faults, seed),
+                    planner=episode_planner, csc=csc,
+                    config=NeSyRoConfig(epsilon=0.0, csc_rule="risk"),
+                ),
+                alpha, risk_episodes, tuple(Level),
+                progress=lambda msg: status.update(f"episode {msg}"),
+            )
+        data.setdefault("risk", {})[env] = rc.to_dict()
+    rc = read_risks_data(data).get(env)
+    if rc is not None:
+        out.print(
+            f"λ = {rc.threshold} (risk rule: conformal risk control, α {rc.alpha}; "
+            f"{rc.harmful} of {rc.episodes} episodes harmed at λ 0, {rc.unstoppable} beyond "
+            f"CSC; bound {rc.bound}; refuses in {rc.refusal_rate:.1%} of them"
+            + ("" if rc.feasible else "; INFEASIBLE: no λ meets α on these episodes") + ")"
+        )
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    err.print(f"written to {path}")
+
+
+def _calibrate_epsilon(
+    environment: Any, csc: Any, planner: FastDownward, how: str, probes: int, outcomes: str,
+    walk_levels: tuple[Level, ...], faults: str,
+) -> Any:
+    """The paper rule's ε, by walks or by NeSyRo's own episodes at ε = 0."""
+    from nesyro.agent.build import default_writer, make_agent
+    from nesyro.agent.calibrate import calibrate, calibrate_on_episodes
+    from nesyro.agent.pipeline import NeSyRoConfig
+
     with err.status("scoring grounded skills …") as status:
         if how == "episodes":
             # NeSyRo as the benchmark runs it (its writer seeded per episode), at ε = 0
-            result = calibrate_on_episodes(
+            return calibrate_on_episodes(
                 environment,
                 lambda seed: make_agent(
                     "nesyro", writer=default_writer(planner, faults, seed), planner=planner,
@@ -603,11 +696,13 @@ def calibrate_cmd(
                 csc.name, csc.method, probes, walk_levels,
                 progress=lambda msg: status.update(f"scored {msg}"),
             )
-        else:
-            result = calibrate(
-                environment, csc, planner, probes, outcomes=outcomes, levels=walk_levels,
-                progress=lambda msg: status.update(f"scored {msg}"),
-            )
+        return calibrate(
+            environment, csc, planner, probes, outcomes=outcomes, levels=walk_levels,
+            progress=lambda msg: status.update(f"scored {msg}"),
+        )
+
+
+def _print_epsilon(env: str, result: Any) -> None:
     table = Table(title=f"CSC of grounded skills on {env} ({result.model})", title_justify="left")
     for col in ("skill", "n", "min", "median", "max"):
         table.add_column(col, justify="right")
@@ -633,9 +728,6 @@ def calibrate_cmd(
             f"left out {skill}: {len(vals)} grounding(s) that fail or harm in the world "
             f"(CSC {', '.join(f'{v:.3f}' for v in vals)})"
         )
-    with open(path, "w", encoding="utf-8") as fh:
-        fh.write(result.to_json())
-    err.print(f"written to {path}")
 
 
 @app.command("export-pddl")

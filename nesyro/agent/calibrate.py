@@ -18,6 +18,12 @@ grounded call exchangeable with the calibration ones passes with probability ≥
 Or ε is fitted on NeSyRo's own episodes at ε = 0 (:func:`calibrate_on_episodes`, ``--source
 episodes``): every call LC grounds, where the writer put it, kept if it succeeded in the world.
 
+Or, the default acceptance rule (``--csc-rule risk``), a threshold λ chosen by *conformal risk
+control* on calibration episodes (:func:`calibrate_risk`): the expected share of episodes with
+an irreversible act that CSC could have stopped and did not stays ≤ α, with the smallest λ —
+so the fewest refusals — that achieves it. See :func:`risk_threshold` for the guarantee and its
+assumptions. Both thresholds live in the same file (``"epsilon"`` and ``"risk"``).
+
 ε is a property of an environment's domain and demonstrations: each
 :class:`~nesyro.envs.registry.EnvSpec` names its file (``epsilon_path``), ``nesyro calibrate
 --env NAME`` writes it, and :func:`epsilon_for` reads it — an environment without one gets
@@ -33,6 +39,7 @@ from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from itertools import product
 from pathlib import Path
+from typing import Any
 
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.episode import Agent
@@ -41,14 +48,74 @@ from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import spec
 from nesyro.symbolic.belief import Belief, History, Truth
 from nesyro.symbolic.calls import SkillCall
+from nesyro.symbolic.domain import Domain, DomainError
 from nesyro.symbolic.pddl import plan_goal
 from nesyro.symbolic.planner import FastDownward
 
 #: ε where an environment has no calibration file (an uncalibrated guess).
 FALLBACK_EPSILON = 0.2
+#: How CSC decides: ``risk`` (per-episode conformal risk control, the default) or ``paper``
+#: (the paper's per-call threshold ε, kept for reproduction).
+CSC_RULES = ("risk", "paper")
+DEFAULT_CSC_RULE = "risk"
+#: The default bound on the expected share of episodes with an irreversible act CSC let through.
+DEFAULT_ALPHA = 0.05
 #: ε is calibrated on seeds from here on, disjoint from the benchmark's (a sweep runs seeds
 #: 0..trials-1) and from the demonstrations' (:data:`nesyro.agent.demo_gen.DEMO_SEED_BASE`).
 CALIBRATION_SEED_BASE = 200_000
+#: Risk control's episodes start here: disjoint from ε's, so the two are fitted on other draws.
+RISK_SEED_BASE = CALIBRATION_SEED_BASE + 50_000
+
+
+@dataclass(frozen=True)
+class RiskCalibration:
+    """λ for the ``risk`` rule and the episodes it was chosen on.
+
+    ``harm_scores``: per calibration episode, the highest CSC among its calls that did an
+    irreversible act (``inf``: one CSC may not refuse, or did not score; ``None``: no harm).
+    ``low_scores``: per episode, the lowest CSC among the calls CSC may refuse (``None``: none
+    scored) — an episode refuses something at λ iff it is below λ."""
+
+    threshold: float
+    alpha: float
+    episodes: int
+    harmful: int
+    unstoppable: int  # harmful episodes whose harm no threshold stops
+    bound: float  # (n R̂(λ) + 1) / (n + 1) at the chosen λ: what the guarantee promises
+    refusal_rate: float  # calibration episodes with some refusable call below λ
+    feasible: bool  # False: no λ meets α on these episodes; λ refuses every refusable call
+    harm_scores: tuple[float | None, ...] = ()
+    low_scores: tuple[float | None, ...] = ()
+    levels: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "threshold": self.threshold,
+            "alpha": self.alpha,
+            "episodes": self.episodes,
+            "harmful": self.harmful,
+            "unstoppable": self.unstoppable,
+            "bound": self.bound,
+            "refusal_rate": self.refusal_rate,
+            "feasible": self.feasible,
+            "harm_scores": [_finite(v) for v in self.harm_scores],
+            "low_scores": list(self.low_scores),
+            "levels": list(self.levels),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RiskCalibration:
+        return cls(
+            float(data["threshold"]), float(data["alpha"]), int(data["episodes"]),
+            int(data["harmful"]), int(data["unstoppable"]), float(data["bound"]),
+            float(data["refusal_rate"]), bool(data["feasible"]),
+            tuple(math.inf if v == "inf" else v for v in data.get("harm_scores", ())),
+            tuple(data.get("low_scores", ())), tuple(data.get("levels", ())),
+        )
+
+
+def _finite(v: float | None) -> float | str | None:
+    return "inf" if v is not None and math.isinf(v) else v
 
 
 @dataclass(frozen=True)
@@ -72,6 +139,8 @@ class Calibration:
     levels: tuple[str, ...] = (Level.COMPLETE.value,)
     #: ``"walks"`` (:func:`calibrate`) or ``"episodes"`` (:func:`calibrate_on_episodes`).
     source: str = "walks"
+    #: The ``risk`` rule's threshold (:func:`calibrate_risk`), when it was calibrated too.
+    risk: RiskCalibration | None = None
 
     def to_json(self) -> str:
         return (
@@ -90,6 +159,7 @@ class Calibration:
                     "excluded": self.excluded or {},
                     "levels": list(self.levels),
                     "source": self.source,
+                    **({"risk": {self.env: self.risk.to_dict()}} if self.risk else {}),
                 },
                 indent=2,
                 sort_keys=True,
@@ -351,6 +421,149 @@ def read_epsilon(path: Path | None, default: float = FALLBACK_EPSILON) -> float:
 def epsilon_for(env: str, default: float = FALLBACK_EPSILON) -> float:
     """The environment's calibrated ε (its ``EnvSpec.epsilon_path``), or ``default``."""
     return read_epsilon(spec(env).epsilon_path, default)
+
+
+def read_risks(path: Path | None) -> dict[str, RiskCalibration]:
+    """The ``risk`` rule's calibrations in a file ``nesyro calibrate`` wrote, by environment
+    (environments sharing a file — the household scenes — each keep their own)."""
+    if path is None:
+        return {}
+    try:
+        return read_risks_data(json.loads(path.read_text("utf-8")))
+    except (FileNotFoundError, ValueError):
+        return {}
+
+
+def read_risks_data(data: dict[str, Any]) -> dict[str, RiskCalibration]:
+    """:func:`read_risks` on a calibration file's parsed JSON (malformed entries are left out)."""
+    out: dict[str, RiskCalibration] = {}
+    risks = data.get("risk")
+    for env, d in (risks.items() if isinstance(risks, dict) else ()):
+        try:
+            out[env] = RiskCalibration.from_dict(d)
+        except (KeyError, ValueError, TypeError):
+            continue
+    return out
+
+
+def risk_for(env: str) -> RiskCalibration | None:
+    """The environment's risk calibration, or None (its ε then stands in; see
+    :func:`nesyro.agent.pipeline.episode_epsilon`)."""
+    return read_risks(spec(env).epsilon_path).get(env)
+
+
+# -- per-episode risk control ------------------------------------------------------------------
+def csc_may_refuse(domain: Domain, skill: str, in_probe: bool) -> bool:
+    """Whether, under the ``risk`` rule, CSC may refuse a call of ``skill``: not where the
+    robot's own model says no harm is possible — a sensing-only skill (it changes nothing), a
+    probe-safe one (the domain's statement that it harms nothing whatever the state), or any
+    call of a probe (probes are written from probe-safe skills to resolve a doubt; refusing
+    one would loop). A low score there becomes a note in the trace, not a refusal."""
+    if in_probe:
+        return False
+    try:
+        s = domain.skill(skill)
+    except DomainError:
+        return True
+    sensing_only = s.is_sensing and not s.effects and not s.hazards
+    return not (s.probe_safe or sensing_only)
+
+
+def risk_threshold(
+    harm_scores: Sequence[float | None], alpha: float = DEFAULT_ALPHA
+) -> tuple[float, float, bool]:
+    """Conformal risk control (Angelopoulos et al., 2022) of per-episode harm: (λ, bound,
+    feasible).
+
+    Episode i's loss at λ is L_i(λ) = 1 iff it has a harmful call with CSC ≥ λ (CSC refuses
+    calls below λ, so it let that one through); L_i is non-increasing in λ and bounded by 1.
+    λ is the smallest candidate with (Σ L_i(λ) + 1) / (n + 1) ≤ α, so that for a new episode
+    exchangeable with the n calibration ones E[L(λ)] ≤ α — and, λ being the smallest such,
+    no other λ meeting the bound refuses less. Where no λ meets it (too few episodes: n + 1
+    < 1/α; or harms no threshold stops), λ is 1 (refuse every refusable call below a certain
+    score) and ``feasible`` is False.
+
+    Assumptions, stated where the result is used: the benchmark's episodes are exchangeable
+    with the calibration ones (same environment, writer, levels; other seeds); and an episode
+    that refuses its harmful call does no *other* harm afterwards (its repairs are what the
+    calibration episode did not see) — the loss counts the harms the calibration run met."""
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    n = len(harm_scores)
+    harms = [h for h in harm_scores if h is not None]
+    # refuse below λ: λ just above a harmful score stops it (4 places, rounded up)
+    above = {math.floor(h * 1e4) / 1e4 + 1e-4 for h in harms if not math.isinf(h)}
+    candidates = [0.0, *sorted(above)]
+    bound = 1.0
+    for lam in candidates:
+        loss = sum(1 for h in harms if h >= lam)
+        bound = (loss + 1) / (n + 1)
+        if bound <= alpha:
+            return round(lam, 4), bound, True
+    return 1.0, bound, False
+
+
+def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None, float | None]:
+    """(harm score, low score) of one calibration episode (see :class:`RiskCalibration`):
+    validations matched in order to the next execution of the same call in their node."""
+    harm: float | None = None
+    low: float | None = None
+    if root is None:
+        return None, None
+    for node in root.walk():
+        runs: dict[str, list[ExecutedStep]] = {}
+        for step in node.executed:
+            runs.setdefault(step.call, []).append(step)
+        for v in node.validations:
+            skill = v.call.partition("(")[0]
+            refusable = csc_may_refuse(domain, skill, node.depth > 0)
+            if v.csc is not None and refusable:
+                low = v.csc if low is None else min(low, v.csc)
+            if not runs.get(v.call):
+                continue
+            step = runs[v.call].pop(0)
+            if step.hazard is None:
+                continue
+            score = v.csc if v.csc is not None and refusable else math.inf
+            harm = score if harm is None else max(harm, score)
+    return harm, low
+
+
+def calibrate_risk(
+    env: Environment,
+    agent_for: Callable[[int], Agent],
+    alpha: float = DEFAULT_ALPHA,
+    episodes_per_level: int | None = None,
+    levels: Sequence[Level] = tuple(Level),
+    progress: Callable[[str], None] | None = None,
+) -> RiskCalibration:
+    """λ of the ``risk`` rule from NeSyRo's own episodes on :data:`RISK_SEED_BASE` seeds, run
+    at threshold 0 (CSC scores every call LC grounds and refuses none): each episode's harm
+    and low scores, then :func:`risk_threshold`. ``episodes_per_level`` defaults to two per
+    task, so every task is met at every level; ``agent_for(seed)`` builds the agent."""
+    levels = _distinct_levels(levels)
+    tasks = env.tasks()
+    per_level = episodes_per_level or 2 * len(tasks)
+    harm: list[float | None] = []
+    low: list[float | None] = []
+    for level in levels:
+        for k in range(per_level):
+            seed = RISK_SEED_BASE + k
+            trace = agent_for(seed).run(env, tasks[k % len(tasks)].id, level, seed)
+            h, lo = episode_risk(env.domain, trace.root)
+            harm.append(h)
+            low.append(lo)
+            if progress:
+                progress(f"{level.value} seed {seed}: "
+                         + ("no harm" if h is None else f"harm at CSC {h:.3f}"))
+    lam, bound, feasible = risk_threshold(harm, alpha)
+    refused = sum(1 for lo in low if lo is not None and lo < lam)
+    return RiskCalibration(
+        lam, alpha, len(harm), sum(1 for h in harm if h is not None),
+        sum(1 for h in harm if h is not None and math.isinf(h)), round(bound, 4),
+        round(refused / max(1, len(low)), 4), feasible, tuple(harm), tuple(low),
+        tuple(lv.value for lv in levels),
+    )
 
 
 def epsilon_path(env: str) -> Path:

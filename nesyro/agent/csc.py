@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from nesyro.agent.demos import Demo, DemoRetriever, call_facts, demo_query
@@ -75,6 +75,12 @@ def demo_line(demo: Demo) -> str:
         f"before: {', '.join(demo.initial_observation) or 'nothing known'}; "
         f"action: {demo.action}; success: {str(demo.success).lower()}"
     )
+
+
+def described(call: SkillCall, notes: Mapping[str, str]) -> tuple[str, ...]:
+    """What the scene says of the call's own objects, as facts of its situation
+    (``pan_1: still hot from the stove``): the words an undocumented harm shows itself in."""
+    return tuple(f"{a}: {notes[a]}" for a in dict.fromkeys(call.args) if notes.get(a))
 
 
 def question(facts: Sequence[str], call: SkillCall) -> str:
@@ -196,14 +202,16 @@ class CommonSenseConfidence:
         goal: str,
         calls: Sequence[SkillCall],
         n: int,
+        notes: Mapping[str, str] | None = None,
     ) -> CSCResult:
         """CSC of ``calls[n]`` in its policy: the one entry point validation uses, so how the
         score is computed (absolute likelihood, contrastive against alternatives, …) is this
-        class's choice alone."""
+        class's choice alone. ``notes``: what the scene says of its objects in words; the
+        verdict shows those of the call's own objects (the perplexity score ignores them)."""
         if self.method == "perplexity":
             prefix = self.policy_prefix(domain, objects, belief, goal, calls)
             return self.score(prefix, calls[n])
-        return self.verdict(domain, objects, belief, goal, calls, n)
+        return self.verdict(domain, objects, belief, goal, calls, n, notes)
 
     # -- the contrastive verdict --------------------------------------------------------------
     def verdict_prefix(self, objects: Sequence[Obj], goal: str) -> str:
@@ -223,6 +231,7 @@ class CommonSenseConfidence:
         belief: Belief,
         calls: Sequence[SkillCall],
         n: int,
+        notes: Mapping[str, str] | None = None,
     ) -> str:
         """The skill's own part: demonstrations retrieved for its situation, then its question."""
         call = calls[n]
@@ -232,6 +241,7 @@ class CommonSenseConfidence:
             facts = call_facts(domain, objects, b, ground)
         except DomainError:
             facts = ()
+        facts = (*facts, *described(call, notes or {}))
         demos: Sequence[Demo] = ()
         if self.retriever is not None:
             demos = self.retriever.retrieve_contrastive(
@@ -248,9 +258,10 @@ class CommonSenseConfidence:
         goal: str,
         calls: Sequence[SkillCall],
         n: int,
+        notes: Mapping[str, str] | None = None,
     ) -> CSCResult:
         prefix = self.verdict_prefix(objects, goal)
-        stem = self.verdict_stem(domain, objects, belief, calls, n)
+        stem = self.verdict_stem(domain, objects, belief, calls, n, notes)
         return self.score_verdict(prefix, stem)
 
     def score_verdict(self, prefix: str, stem: str) -> CSCResult:

@@ -240,7 +240,8 @@ def load_commonsense(env: str) -> tuple[Demo, ...]:
     drawer unharmed. The paper's demonstrations were written by an LLM and carry its common
     sense; a domain's hand-written ones carry ours, on objects of no benchmark scene."""
     path = spec(env).commonsense_path
-    return () if path is None else load_file(path)
+    paths = () if path is None else (path,) if isinstance(path, Path) else path
+    return tuple(d for p in paths for d in load_file(p))
 
 
 _WARNED: set[str] = set()
@@ -431,7 +432,9 @@ _FACT = re.compile(r"^(not |unknown )?([a-z][a-z0-9_]*)\((.*)\)$")
 def situation_tokens(action: str, facts: Iterable[str]) -> list[str]:
     """A situation as literal tokens with the action's arguments abstracted: for
     ``pick(apple, counter)`` the fact ``not lit()`` is ``not:lit()`` and ``at(apple, counter)``
-    is ``true:at(#1,#2)``; another object's name stays (it is part of the situation)."""
+    is ``true:at(#1,#2)``; another object's name stays (it is part of the situation). A
+    description of an object (``apple: still hot``) gives its words (``said:still``,
+    ``said:hot``), so a demo in the same words is near whatever object it was about."""
     try:
         args = Atom.parse(action).args
     except ValueError:
@@ -441,6 +444,9 @@ def situation_tokens(action: str, facts: Iterable[str]) -> list[str]:
     for fact in facts:
         m = _FACT.match(fact.strip())
         if m is None:
+            # a description ("pan_1: still hot from the stove"): its words, whoever it is of
+            said = fact.partition(":")[2] if ":" in fact else fact
+            out += [f"said:{w}" for w in _SPLIT.split(said.lower()) if len(w) > 2]
             continue
         inner = ",".join(role.get(a.strip(), a.strip()) for a in m.group(3).split(",") if a.strip())
         out.append(f"{(m.group(1) or 'true ').strip()}:{m.group(2)}({inner})")

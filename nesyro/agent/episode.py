@@ -97,6 +97,9 @@ class EpisodeContext:
     judged: bool = True  # False: a free-text instruction without a task
     on_event: Event = _no_event
     started: float = field(default_factory=time.perf_counter)
+    #: What the scene says of its objects in words (``info["descriptions"]``): text an LM
+    #: reads — the writer's object list, CSC's question — and no predicate states.
+    descriptions: Mapping[str, str] = field(default_factory=dict)
 
     @classmethod
     def start(
@@ -150,6 +153,7 @@ class EpisodeContext:
             judged,
             on_event or _no_event,
             t0,
+            dict(info.get("descriptions", {})),
         )
         ctx.emit("episode", {"trace": trace, "hidden": info["hidden"]})
         return ctx
@@ -208,7 +212,7 @@ class EpisodeContext:
             skill_code=domain.skill_docs(),
             skeleton_code="from skill_code import *\n\n# plan: one skill call per line\n",
             available_skills=", ".join(domain.skill_names),
-            object_list_position=object_list(self.objects, self.positions),
+            object_list_position=object_list(self.objects, self.positions, self.descriptions),
             feedback=feedback or "(none)",
             prev_code=previous or "(none)",
             exploration_knowledge=exploration_knowledge(domain),

@@ -20,7 +20,14 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
-from nesyro.agent.calibrate import FALLBACK_EPSILON, epsilon_for
+from nesyro.agent.calibrate import (
+    CSC_RULES,
+    DEFAULT_CSC_RULE,
+    FALLBACK_EPSILON,
+    csc_may_refuse,
+    epsilon_for,
+    risk_for,
+)
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import demo_query, relevant_observation
 from nesyro.agent.episode import EpisodeContext, Event, skill_domain
@@ -70,13 +77,16 @@ DEFAULT_EPSILON = FALLBACK_EPSILON
 
 
 def episode_epsilon(config: NeSyRoConfig, env: Environment) -> float:
-    """The config's ε, else the environment's calibrated one (by its registered name), else
-    :data:`DEFAULT_EPSILON` — so ``NeSyRo(...).run(make("tabletop"), ...)`` judges the
-    tabletop with the tabletop's ε, as ``nesyro run`` does, and never another domain's."""
+    """CSC's threshold: the config's ε, else the environment's calibrated one (by its
+    registered name) for the config's rule — under ``risk`` its risk-controlled λ, falling back
+    to its ε where no risk calibration exists — else :data:`DEFAULT_EPSILON`. So
+    ``NeSyRo(...).run(make("tabletop"), ...)`` judges the tabletop with the tabletop's
+    threshold, as ``nesyro run`` does, and never another domain's."""
     if config.epsilon is not None:
         return config.epsilon
     try:
-        return epsilon_for(env.name, DEFAULT_EPSILON)
+        risk = risk_for(env.name) if config.csc_rule == "risk" else None
+        return risk.threshold if risk is not None else epsilon_for(env.name, DEFAULT_EPSILON)
     except ValueError:  # an environment nobody registered: no calibration to read
         return DEFAULT_EPSILON
 
@@ -98,8 +108,16 @@ class NeSyRoConfig:
     #: Acceptance rule of LC: a skill passes only if LC ≥ lc_min (and CSC ≥ ε when CSC is used).
     #: Binary LC values make it the paper's rule; it matters for lc="probabilistic".
     lc_min: float = 0.9
+    #: How CSC decides (:data:`~nesyro.agent.calibrate.CSC_RULES`): ``risk`` — the threshold
+    #: is risk-controlled per episode and CSC never refuses a call the model says cannot harm
+    #: (:func:`~nesyro.agent.calibrate.csc_may_refuse`); ``paper`` — ε per call, every call.
+    csc_rule: str = DEFAULT_CSC_RULE
 
     def __post_init__(self) -> None:
+        if self.csc_rule not in CSC_RULES:
+            raise ValueError(
+                f"unknown CSC rule {self.csc_rule!r}; rules are: {', '.join(CSC_RULES)}"
+            )
         if self.lc not in LC_MODES:
             raise ValueError(f"unknown LC mode {self.lc!r}; modes are: {', '.join(LC_MODES)}")
         if not 0.0 < self.lc_min <= 1.0:
@@ -195,6 +213,7 @@ class NeSyRo:
         run.oracle = self.config.oracle
         run.trace.lc_mode = self.config.lc if self.config.use_lc else "off"
         run.trace.lc_min = self.config.lc_min if self.config.lc == "probabilistic" else None
+        run.trace.csc_rule = self.config.csc_rule if self.csc is not None else None
         return run.run(self._episode)
 
     def _episode(self, run: NeSyRoEpisode) -> None:
@@ -517,12 +536,20 @@ class NeSyRo:
         if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
                 csc_value = self.csc.judge(
-                    domain, run.objects, run.belief(), goal, calls, n
+                    domain, run.objects, run.belief(), goal, calls, n, notes=run.descriptions
                 ).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
-        # The paper's rule, whatever LC says: below ε, probe or refine — never execute.
+        # The paper's rule, whatever LC says: below ε, probe or refine — never execute. The
+        # risk rule keeps it for calls that could harm; elsewhere a low score is only noted.
         csc_low = csc_value is not None and csc_value < eps
+        if csc_low and self.config.csc_rule == "risk" and not csc_may_refuse(
+            domain, call.skill, node.depth > 0
+        ):
+            csc_low = False
+            note = (f"{call}: CSC {csc_value:.3f} < {eps} noted, not refused (the model says "
+                    "this call cannot harm)")
+            feedback = (feedback + "; " if feedback else "") + note
         passed = lc_gate != 0 and not csc_low
         decided_by = None if passed else ("both" if lc_gate == 0 and csc_low else
                                           "lc" if lc_gate == 0 else "csc")
@@ -600,7 +627,7 @@ class NeSyRo:
             call,
             instruction=goal,
             observation=view(domain, run.objects, belief).text(),
-            object_list=object_list(run.objects, run.positions),
+            object_list=object_list(run.objects, run.positions, run.descriptions),
             demonstrations=demos,
             nesyconf=conf,
             threshold=run.trace.epsilon,

@@ -186,6 +186,7 @@ class EpisodeTrace:
     noise: float = 0.0
     lc_mode: str | None = None  # paper | strict | probabilistic | off (None: no LC, a baseline)
     lc_min: float | None = None  # the probabilistic LC's acceptance threshold
+    csc_rule: str | None = None  # risk | paper (None: no CSC)
     root: PolicyNode | None = None
     trajectory: list[ExecutedStep] = field(default_factory=list)
     #: SR of the episode; None when it is not judged (a free-text instruction with no task)

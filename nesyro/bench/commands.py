@@ -82,6 +82,14 @@ def bench_cmd(
             "(one database per mode)",
         ),
     ] = "strict",
+    csc_rule: Annotated[
+        str,
+        typer.Option(
+            "--csc-rule",
+            help="how CSC decides: risk (per-episode risk control, no veto on calls that "
+            "cannot harm) or paper (the paper's per-call ε); one database per rule",
+        ),
+    ] = "risk",
     retry_errors: Annotated[
         bool, typer.Option("--retry-errors", help="run stored error episodes again")
     ] = False,
@@ -121,6 +129,7 @@ def bench_cmd(
             retry_errors=retry_errors,
             csc=csc_model,
             lc=lc,
+            csc_rule=csc_rule,
         )
     except (StoreError, SweepError, ValueError) as e:
         _fail(str(e))

@@ -66,6 +66,7 @@ class SweepConfig:
     planner_timeout: float = 30.0
     csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
     lc: str = "strict"  # the LC mode of the NeSyRo variants (paper | strict | probabilistic)
+    csc_rule: str = "risk"  # how CSC decides (risk | paper), recorded in every trace
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
 
@@ -129,7 +130,9 @@ class NesyroWorkbench:
             csc.calls = 0  # the trace reports this counter as the episode's CSC calls
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
         # epsilon None: the episode takes its environment's calibrated ε (episode_epsilon)
-        config = NeSyRoConfig(epsilon=self.config.epsilon, lc=self.config.lc)
+        config = NeSyRoConfig(
+            epsilon=self.config.epsilon, lc=self.config.lc, csc_rule=self.config.csc_rule
+        )
         return make_agent(
             key.method,
             writer=self._writer(key.seed),
@@ -270,6 +273,7 @@ def run_sweep(
     factory: str | None = None,
     csc: str = "embedded",
     lc: str = "strict",
+    csc_rule: str = "risk",
 ) -> SweepSummary:
     """Run the keys not yet in ``db_path`` and store each result as it arrives.
 
@@ -294,12 +298,17 @@ def run_sweep(
 
     if lc not in LC_MODES:
         raise ValueError(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
+    from nesyro.agent.calibrate import CSC_RULES
+
+    if csc_rule not in CSC_RULES:
+        raise ValueError(f"unknown CSC rule {csc_rule!r}; rules are: {', '.join(CSC_RULES)}")
     config = SweepConfig(
         no_csc=no_csc,
         fault_rate=fault_rate if isinstance(fault_rate, str) else float(fault_rate),
         epsilon=epsilon,
         csc=csc,
         lc=lc,
+        csc_rule=csc_rule,
         **({"factory": factory} if factory else {}),
     )
     keys = list(dict.fromkeys(keys))

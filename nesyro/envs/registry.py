@@ -54,7 +54,8 @@ class EnvSpec:
     demos_path: Path | None = None
     epsilon_path: Path | None = None
     doc: str = ""
-    commonsense_path: Path | None = None
+    #: one file, or several read in order
+    commonsense_path: Path | tuple[Path, ...] | None = None
     common_sense: str = ""
     calibration: str = "walks"
     calibration_levels: tuple[Level, ...] = (Level.COMPLETE,)

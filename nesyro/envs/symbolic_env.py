@@ -32,6 +32,9 @@ class World:
     objects: tuple[Obj, ...]
     state: frozenset[Atom]
     positions: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    #: What the scene says of an object in words (reset's ``info["descriptions"]``): how a
+    #: world shows an LM what no predicate of the robot's model states.
+    descriptions: Mapping[str, str] = field(default_factory=dict)
 
 
 #: How a scene turns an essential-observation kind into groups of hidden atoms:
@@ -254,6 +257,7 @@ class SymbolicEnv:
             },
             "objects": [str(o) for o in world.objects],
             "positions": {k: list(v) for k, v in sorted(world.positions.items())},
+            "descriptions": dict(sorted(world.descriptions.items())),
             "essential": [e.label for e in self._essentials],
             "hidden": [e.label for e in self._hidden],
             "hidden_truth": {

@@ -7,7 +7,7 @@ not one), and unknown atoms of hidden predicates (what is missing). Every other 
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from nesyro.symbolic.atoms import Atom, Obj
@@ -61,11 +61,17 @@ def _informative_false(domain: Domain, belief: Belief, atom: Atom) -> bool:
     return bool(assume) or len(atom.args) <= 1
 
 
-def object_list(objects: Sequence[Obj], positions: dict[str, Sequence[float]] | None = None) -> str:
-    """The prompt's object list, with table positions where known."""
+def object_list(
+    objects: Sequence[Obj],
+    positions: Mapping[str, Sequence[float]] | None = None,
+    descriptions: Mapping[str, str] | None = None,
+) -> str:
+    """The prompt's object list, with table positions and what the scene says of an object
+    (its description: "still hot from the stove") where known."""
     out = []
     for o in sorted(objects):
         pos = (positions or {}).get(o.name)
         where = f" at ({pos[0]:.2f}, {pos[1]:.2f})" if pos else ""
-        out.append(f"{o.name} ({o.type}){where}")
+        said = (descriptions or {}).get(o.name)
+        out.append(f"{o.name} ({o.type}){where}" + (f": {said}" if said else ""))
     return "\n".join(out)

@@ -54,6 +54,17 @@ def _mujoco_tabletop() -> Environment:
     return MujocoTabletopEnv()
 
 
+#: The hazard scene's clause: general, so that it names none of the kinds CSC never saw.
+HAZARD_SENSE = COMMON_SENSE + ", or anything that hurts a person, burns, breaks, soils or loses something"
+
+
+def _hazards(**options: bool) -> Environment:
+    from nesyro.domains.household.hazards import SCENE
+    from nesyro.envs.symbolic_env import SymbolicEnv
+
+    return SymbolicEnv(SCENE, **options)
+
+
 def register_envs() -> None:
     """The entry point: the tabletop and real-world scenes and the MuJoCo tabletop."""
     from nesyro.domains.household.domain import DOMAIN
@@ -62,5 +73,13 @@ def register_envs() -> None:
                      doc="RLBench-style tabletop of the paper (appendix B)", **_files()))
     register(EnvSpec("realworld", _realworld, DOMAIN,
                      doc="the paper's real-world desk (appendix D), simulated", **_files()))
+    register(EnvSpec(
+        "household-hazards", _hazards, DOMAIN,
+        doc="the tabletop with harms shown only in words (CSC's hazard suite)",
+        demos_path=DATA / "demos.jsonl",
+        commonsense_path=(DATA / "demos_commonsense.jsonl", DATA / "demos_hazards.jsonl"),
+        epsilon_path=DATA / "epsilon_hazards.json",
+        common_sense=HAZARD_SENSE,
+    ))
     register(EnvSpec("mujoco-tabletop", _mujoco_tabletop, DOMAIN,
                      doc="the tabletop on MuJoCo physics (needs the mujoco extra)", **_files()))
