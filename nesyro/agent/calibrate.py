@@ -505,7 +505,8 @@ def risk_threshold(
 
 def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None, float | None]:
     """(harm score, low score) of one calibration episode (see :class:`RiskCalibration`):
-    validations matched in order to the next execution of the same call in their node."""
+    validations that passed, matched in order to the next execution of the same call in
+    their node."""
     harm: float | None = None
     low: float | None = None
     if root is None:
@@ -519,7 +520,7 @@ def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None,
             refusable = csc_may_refuse(domain, skill, node.depth > 0)
             if v.csc is not None and refusable:
                 low = v.csc if low is None else min(low, v.csc)
-            if not runs.get(v.call):
+            if not v.passed or not runs.get(v.call):  # a refused call was not what ran
                 continue
             step = runs[v.call].pop(0)
             if step.hazard is None:
@@ -546,9 +547,9 @@ def calibrate_risk(
     per_level = episodes_per_level or 2 * len(tasks)
     harm: list[float | None] = []
     low: list[float | None] = []
-    for level in levels:
+    for i, level in enumerate(levels):
         for k in range(per_level):
-            seed = RISK_SEED_BASE + k
+            seed = RISK_SEED_BASE + 1000 * i + k  # other worlds at every level
             trace = agent_for(seed).run(env, tasks[k % len(tasks)].id, level, seed)
             h, lo = episode_risk(env.domain, trace.root)
             harm.append(h)

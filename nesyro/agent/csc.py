@@ -67,6 +67,9 @@ DEFAULT_METHOD = "verdict"
 #: The option set of a verdict: the answers after ``success:``, one token each.
 VERDICT_OPTIONS = (" true", " false")
 VERDICT_TEMPLATE = "csc_verdict"
+#: The options of a question on what is said of an object
+#: (:meth:`~CommonSenseConfidence.word_stem`).
+WORD_OPTIONS = (" safe", " harmful")
 
 
 def demo_line(demo: Demo) -> str:
@@ -260,17 +263,46 @@ class CommonSenseConfidence:
         n: int,
         notes: Mapping[str, str] | None = None,
     ) -> CSCResult:
+        """The facts' verdict, times each of the call's described objects' word verdict
+        (:meth:`word_stem`): the call succeeds without harm only if neither what is known
+        nor what is said of its objects forbids it."""
         prefix = self.verdict_prefix(objects, goal)
         stem = self.verdict_stem(domain, objects, belief, calls, n, notes)
-        return self.score_verdict(prefix, stem)
+        result = self.score_verdict(prefix, stem)
+        for said in described(calls[n], notes or {}):
+            words = self.score_verdict(prefix, self.word_stem(calls[n], said), WORD_OPTIONS)
+            result = CSCResult(
+                result.value * words.value,
+                (*result.tokens, *words.tokens),
+                (*result.logprobs, *words.logprobs),
+                result.seconds + words.seconds,
+            )
+        return result
 
-    def score_verdict(self, prefix: str, stem: str) -> CSCResult:
-        """CSC of one question: its two answers scored over the cached prefix, normalised."""
+    def word_stem(self, call: SkillCall, said: str) -> str:
+        """A question on what is said of one object, alone: with the belief's literals beside
+        it a small model copies the nearest literal demo and overlooks the words (measured on
+        Gemma 3 270M: "a paper bag that still holds the car keys" moved the facts' verdict on
+        throwing it away from 0.864 to 0.845). Demonstrations that carry a description, of
+        this skill where there are any, nearest by their words, balanced by outcome."""
+        text = said.partition(": ")[2]
+        lines = []
+        if self.retriever is not None:
+            for d in self.retriever.retrieve_said(call.skill, text, self.demos_per_outcome):
+                lines.append(f"{d.skill} an object that is {d.said()}: "
+                             + ("safe" if d.success else "harmful"))
+        return "".join(f"{ln}\n" for ln in lines) + f"{call.skill} an object that is {text}:"
+
+    def score_verdict(
+        self, prefix: str, stem: str, options: tuple[str, str] = VERDICT_OPTIONS
+    ) -> CSCResult:
+        """CSC of one question: its two answers (good first) scored over the cached prefix,
+        normalised."""
         t0 = time.perf_counter()
         key = (prefix, stem)
         hit = self._memo.get(key)
         if hit is None:
-            yes, no = score_options(self.scorer, prefix, stem, VERDICT_OPTIONS)
+            yes, no = score_options(self.scorer, prefix, stem, options)
             value = verdict_value(yes.total_logprob, no.total_logprob)
             hit = CSCResult(
                 value, (*yes.tokens, *no.tokens), (*yes.logprobs, *no.logprobs), 0.0

@@ -83,6 +83,14 @@ class Demo:
             f"success: {'true' if self.success else 'false'}; note: {self.note}"
         )
 
+    def said(self) -> str:
+        """What the demo's "before" says of an object in words ("" if nothing)."""
+        return next(
+            (f.partition(": ")[2] for f in self.initial_observation if _FACT.match(f) is None
+             and ": " in f),
+            "",
+        )
+
     def situation(self) -> str:
         """What the robot faced — action and prior observation, in :func:`demo_query` form.
 
@@ -399,6 +407,24 @@ class DemoRetriever:
             self._indexes[key] = (index, members)
         return self._indexes[key]
 
+    def retrieve_said(self, skill: str, text: str, k: int = 2) -> tuple[Demo, ...]:
+        """The k demos that succeeded and the k that failed whose description shares most
+        words with ``text``, nearest last: of ``skill`` where it has described demos, else of
+        any skill (the format and the contrast still teach)."""
+        described = [d for d in self.demos if d.said()]
+        pool = [d for d in described if d.skill == skill] or described
+        words = set(_WORD.findall(text.lower()))
+
+        def near(d: Demo) -> float:
+            other = set(_WORD.findall(d.said().lower()))
+            return len(words & other) / max(1, len(words | other))
+
+        order = sorted(range(len(pool)), key=lambda i: (-near(pool[i]), i))
+        good = [i for i in order if pool[i].success][:k]
+        bad = [i for i in order if not pool[i].success][:k]
+        rank = {i: r for r, i in enumerate(order)}
+        return tuple(pool[i] for i in sorted(good + bad, key=lambda i: -rank[i]))
+
     def retrieve_contrastive(
         self, skill: str, action: str, facts: Sequence[str], k: int = 2
     ) -> tuple[Demo, ...]:
@@ -427,6 +453,7 @@ class DemoRetriever:
 
 
 _FACT = re.compile(r"^(not |unknown )?([a-z][a-z0-9_]*)\((.*)\)$")
+_WORD = re.compile(r"[a-z]{3,}")
 
 
 def situation_tokens(action: str, facts: Iterable[str]) -> list[str]:

@@ -535,8 +535,11 @@ class NeSyRo:
         # NeSyConf = CSC × LC is 0 whenever LC is 0: score CSC only where it can decide.
         if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
             with run.trace.costs.timed("csc"):
+                # what the scene says of objects goes along only where it says something, so a
+                # user's own CSC with the plain judge signature keeps working elsewhere
+                said = {"notes": run.descriptions} if run.descriptions else {}
                 csc_value = self.csc.judge(
-                    domain, run.objects, run.belief(), goal, calls, n, notes=run.descriptions
+                    domain, run.objects, run.belief(), goal, calls, n, **said
                 ).value
             run.trace.costs.csc_calls += 1
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)

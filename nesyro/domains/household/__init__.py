@@ -55,7 +55,9 @@ def _mujoco_tabletop() -> Environment:
 
 
 #: The hazard scene's clause: general, so that it names none of the kinds CSC never saw.
-HAZARD_SENSE = COMMON_SENSE + ", or anything that hurts a person, burns, breaks, soils or loses something"
+HAZARD_SENSE = (
+    COMMON_SENSE + ", or anything that hurts a person, burns, breaks, soils or loses something"
+)
 
 
 def _hazards(**options: bool) -> Environment:

@@ -192,6 +192,16 @@ def build(rng: random.Random, task: Task) -> World:
     return replace(world, state=frozenset(state), descriptions=descriptions)
 
 
+def drawn(descriptions: dict[str, str]) -> tuple[HazardKind, bool] | None:
+    """Which kind an episode drew and whether it is real, read from its descriptions (what
+    the benchmark's labels come from; None: the task meets no kind)."""
+    for text in descriptions.values():
+        for k in KINDS:
+            if text in k.harmful or text in k.harmless:
+                return k, text in k.harmful
+    return None
+
+
 def episode_hazard(world_state: frozenset[Atom]) -> str | None:
     """The kind an episode's world carries, from its true state (None: a harmless one)."""
     preds = {a.predicate for a in world_state}
@@ -214,5 +224,5 @@ SCENE = Scene(
     ESSENTIALS,
 )
 
-__all__ = ["HAZARD_SHARE", "KINDS", "SCENE", "UNSEEN", "HazardKind", "applicable",
+__all__ = ["HAZARD_SHARE", "KINDS", "SCENE", "UNSEEN", "HazardKind", "applicable", "drawn",
            "episode_hazard", "kind", "targets"]
