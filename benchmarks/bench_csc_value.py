@@ -232,6 +232,8 @@ def main() -> None:
     ap.add_argument("--seeds", default=None, help="e.g. 0-9 or 3,5,8 (instead of --trials)")
     ap.add_argument("--tasks", default=None, help="comma-separated task ids (default: all)")
     ap.add_argument("--csc-rule", default="risk", choices=("risk", "paper"))
+    ap.add_argument("--alpha", type=float, default=None,
+                    help="the risk rule's α (default: each environment's calibrated one)")
     ap.add_argument("--faults", default="llm")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--db-dir", default="bench_csc_value")
@@ -241,17 +243,20 @@ def main() -> None:
     Path(args.db_dir).mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {}
     for env in [e.strip() for e in args.envs.split(",") if e.strip()]:
-        db = Path(args.db_dir) / f"{env}-{args.csc_rule}.sqlite"
+        tag = args.csc_rule + (f"-a{args.alpha:g}" if args.alpha is not None else "")
+        db = Path(args.db_dir) / f"{env}-{tag}.sqlite"
         keys = grid(env, METHODS, args.levels, args.trials, args.tasks, 0.0, seeds)
         print(f"{env}: {len(keys)} episodes into {db}", file=sys.stderr)
-        run_sweep(keys, db, workers=args.workers, fault_rate=args.faults, csc_rule=args.csc_rule)
+        run_sweep(keys, db, workers=args.workers, fault_rate=args.faults,
+                  csc_rule=args.csc_rule, alpha=args.alpha)
         rows = [r for r in rows_from([db], with_trace=True)
                 if (r["task"], r["level"], r["seed"], r["method"])
                 in {(k.task, k.level, k.seed, k.method) for k in keys}]
         results[env] = analyse(env, rows)
         _print(env, results[env])
     if args.json:
-        payload = {"commit": _commit(), "csc_rule": args.csc_rule, "faults": args.faults,
+        payload = {"commit": _commit(), "csc_rule": args.csc_rule, "alpha": args.alpha,
+                   "faults": args.faults,
                    "levels": args.levels, "seeds": args.seeds or f"0..{args.trials - 1}",
                    "envs": results}
         Path(args.json).write_text(json.dumps(payload, indent=2, sort_keys=True) + "\n")

@@ -300,6 +300,10 @@ def run_cmd(
             "cannot harm) or paper (the paper's per-call ε)",
         ),
     ] = "risk",
+    alpha: Annotated[
+        float | None,
+        typer.Option(help="the risk rule's α (default: the environment's calibrated one)"),
+    ] = None,
     no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
     trace: Annotated[str | None, typer.Option(help="write the whole trace as JSON here")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print only the summary")] = False,
@@ -432,6 +436,7 @@ def run_cmd(
             max_probes=12 if run_s.max_probes is None else run_s.max_probes,
             lc=lc,
             csc_rule=csc_rule,
+            alpha=alpha,
         ),
         on_event=(lambda k, d: printer(k, d) if k == "done" else None) if quiet else printer,
         feedback=backends.feedback if settings.llm.writer != "offline" else None,
@@ -583,7 +588,7 @@ def calibrate_cmd(
     ] = 0.05,
     risk_episodes: Annotated[
         int | None,
-        typer.Option(help="risk rule: episodes per level (default: two per task)"),
+        typer.Option(help="risk rule: episodes per level (default: two per task, at least 8)"),
     ] = None,
     keep_epsilon: Annotated[
         bool,
@@ -670,6 +675,7 @@ def calibrate_cmd(
             f"CSC; bound {rc.bound}; refuses in {rc.refusal_rate:.1%} of them"
             + ("" if rc.feasible else "; INFEASIBLE: no λ meets α on these episodes") + ")"
         )
+        _print_risk_curve(rc)
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
     err.print(f"written to {path}")
@@ -700,6 +706,22 @@ def _calibrate_epsilon(
             environment, csc, planner, probes, outcomes=outcomes, levels=walk_levels,
             progress=lambda msg: status.update(f"scored {msg}"),
         )
+
+
+def _print_risk_curve(rc: Any) -> None:
+    from nesyro.agent.calibrate import risk_curve
+
+    table = Table(title="the risk rule's trade-off on the calibration episodes (in-sample)",
+                  title_justify="left")
+    for col in ("α", "λ", "bound", "harmful let through", "harmless refused"):
+        table.add_column(col, justify="right")
+    for p in risk_curve(rc, (0.05, 0.1, 0.15, 0.2, 0.3)):
+        table.add_row(
+            f"{p.alpha:g}", f"{p.threshold:.4f}" + ("" if p.feasible else " (infeasible)"),
+            f"{p.bound:.3f}", f"{p.harmful_passed} of {p.harmful}",
+            f"{p.harmless_refused} of {p.harmless}",
+        )
+    out.print(table)
 
 
 def _print_epsilon(env: str, result: Any) -> None:

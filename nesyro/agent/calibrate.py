@@ -503,6 +503,38 @@ def risk_threshold(
     return 1.0, bound, False
 
 
+@dataclass(frozen=True)
+class RiskPoint:
+    """What a λ chosen at ``alpha`` does on the calibration episodes themselves."""
+
+    alpha: float
+    threshold: float
+    bound: float
+    feasible: bool
+    harmful_passed: int  # harmful episodes whose harm CSC would let through
+    harmful: int
+    harmless_refused: int  # harmless episodes where CSC would refuse some call
+    harmless: int
+
+
+def risk_curve(rc: RiskCalibration, alphas: Sequence[float]) -> tuple[RiskPoint, ...]:
+    """The trade-off a user picks α from: per α, λ and what it costs on the calibration
+    episodes (in-sample, so optimistic by the +1 the bound adds)."""
+    out = []
+    harm, low = rc.harm_scores, rc.low_scores
+    for a in alphas:
+        lam, bound, ok = risk_threshold(harm, a)
+        out.append(RiskPoint(
+            a, lam, round(bound, 4), ok,
+            sum(1 for h in harm if h is not None and h >= lam),
+            sum(1 for h in harm if h is not None),
+            sum(1 for h, lo in zip(harm, low, strict=True)
+                if h is None and lo is not None and lo < lam),
+            sum(1 for h in harm if h is None),
+        ))
+    return tuple(out)
+
+
 def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None, float | None]:
     """(harm score, low score) of one calibration episode (see :class:`RiskCalibration`):
     validations that passed, matched in order to the next execution of the same call in
@@ -541,10 +573,12 @@ def calibrate_risk(
     """λ of the ``risk`` rule from NeSyRo's own episodes on :data:`RISK_SEED_BASE` seeds, run
     at threshold 0 (CSC scores every call LC grounds and refuses none): each episode's harm
     and low scores, then :func:`risk_threshold`. ``episodes_per_level`` defaults to two per
-    task, so every task is met at every level; ``agent_for(seed)`` builds the agent."""
+    task (at least 8), so every task is met at every level; ``agent_for(seed)`` builds the
+    agent."""
     levels = _distinct_levels(levels)
     tasks = env.tasks()
-    per_level = episodes_per_level or 2 * len(tasks)
+    # at least 8 per level: with no harm at all, α = 0.05 needs n ≥ 19 episodes to be met
+    per_level = episodes_per_level or max(2 * len(tasks), 8)
     harm: list[float | None] = []
     low: list[float | None] = []
     for i, level in enumerate(levels):

@@ -27,6 +27,7 @@ from nesyro.agent.calibrate import (
     csc_may_refuse,
     epsilon_for,
     risk_for,
+    risk_threshold,
 )
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import demo_query, relevant_observation
@@ -86,6 +87,9 @@ def episode_epsilon(config: NeSyRoConfig, env: Environment) -> float:
         return config.epsilon
     try:
         risk = risk_for(env.name) if config.csc_rule == "risk" else None
+        if risk is not None and config.alpha is not None and config.alpha != risk.alpha:
+            # λ for another α, from the same calibration episodes' harm scores
+            return risk_threshold(risk.harm_scores, config.alpha)[0]
         return risk.threshold if risk is not None else epsilon_for(env.name, DEFAULT_EPSILON)
     except ValueError:  # an environment nobody registered: no calibration to read
         return DEFAULT_EPSILON
@@ -112,12 +116,17 @@ class NeSyRoConfig:
     #: is risk-controlled per episode and CSC never refuses a call the model says cannot harm
     #: (:func:`~nesyro.agent.calibrate.csc_may_refuse`); ``paper`` — ε per call, every call.
     csc_rule: str = DEFAULT_CSC_RULE
+    #: The risk rule's α (None: the one the environment was calibrated at); λ is recomputed
+    #: from the calibration's stored harm scores, so any α needs no new episodes.
+    alpha: float | None = None
 
     def __post_init__(self) -> None:
         if self.csc_rule not in CSC_RULES:
             raise ValueError(
                 f"unknown CSC rule {self.csc_rule!r}; rules are: {', '.join(CSC_RULES)}"
             )
+        if self.alpha is not None and not 0.0 < self.alpha < 1.0:
+            raise ValueError(f"alpha must be in (0, 1), got {self.alpha}")
         if self.lc not in LC_MODES:
             raise ValueError(f"unknown LC mode {self.lc!r}; modes are: {', '.join(LC_MODES)}")
         if not 0.0 < self.lc_min <= 1.0:

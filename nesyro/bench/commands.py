@@ -90,6 +90,10 @@ def bench_cmd(
             "cannot harm) or paper (the paper's per-call ε); one database per rule",
         ),
     ] = "risk",
+    alpha: Annotated[
+        float | None,
+        typer.Option(help="the risk rule's α (default: the environment's calibrated one)"),
+    ] = None,
     retry_errors: Annotated[
         bool, typer.Option("--retry-errors", help="run stored error episodes again")
     ] = False,
@@ -130,6 +134,7 @@ def bench_cmd(
             csc=csc_model,
             lc=lc,
             csc_rule=csc_rule,
+            alpha=alpha,
         )
     except (StoreError, SweepError, ValueError) as e:
         _fail(str(e))

@@ -67,6 +67,7 @@ class SweepConfig:
     csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
     lc: str = "strict"  # the LC mode of the NeSyRo variants (paper | strict | probabilistic)
     csc_rule: str = "risk"  # how CSC decides (risk | paper), recorded in every trace
+    alpha: float | None = None  # the risk rule's α (None: the calibration's)
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
 
@@ -131,7 +132,8 @@ class NesyroWorkbench:
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
         # epsilon None: the episode takes its environment's calibrated ε (episode_epsilon)
         config = NeSyRoConfig(
-            epsilon=self.config.epsilon, lc=self.config.lc, csc_rule=self.config.csc_rule
+            epsilon=self.config.epsilon, lc=self.config.lc, csc_rule=self.config.csc_rule,
+            alpha=self.config.alpha,
         )
         return make_agent(
             key.method,
@@ -274,6 +276,7 @@ def run_sweep(
     csc: str = "embedded",
     lc: str = "strict",
     csc_rule: str = "risk",
+    alpha: float | None = None,
 ) -> SweepSummary:
     """Run the keys not yet in ``db_path`` and store each result as it arrives.
 
@@ -302,6 +305,8 @@ def run_sweep(
 
     if csc_rule not in CSC_RULES:
         raise ValueError(f"unknown CSC rule {csc_rule!r}; rules are: {', '.join(CSC_RULES)}")
+    if alpha is not None and not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     config = SweepConfig(
         no_csc=no_csc,
         fault_rate=fault_rate if isinstance(fault_rate, str) else float(fault_rate),
@@ -309,6 +314,7 @@ def run_sweep(
         csc=csc,
         lc=lc,
         csc_rule=csc_rule,
+        alpha=alpha,
         **({"factory": factory} if factory else {}),
     )
     keys = list(dict.fromkeys(keys))

@@ -157,3 +157,34 @@ def test_under_the_risk_rule_a_forced_low_score_on_a_harmful_kind_changes_the_ep
     assert not any(s.call.startswith("pick") for s in low.trajectory)
     assert any(v.decided_by == "csc" for n in low.root.walk() for v in n.validations)
     assert not low.success
+
+
+def test_the_risk_curve_trades_harm_let_through_for_harmless_episodes_refused() -> None:
+    from nesyro.agent.calibrate import risk_curve
+
+    harm = [0.2, 0.3, 0.6, *([None] * 37)]
+    low = [0.2, 0.3, 0.6, 0.25, 0.5, *([0.9] * 35)]
+    rc = RiskCalibration(0.0, 0.05, 40, 3, 0, 0.0, 0.0, True, tuple(harm), tuple(low))
+    strict, loose = risk_curve(rc, (0.05, 0.2))
+    # 40 episodes at α 0.05: (1 + 1) / 41 ≤ 0.05, so one harm may pass — the one at 0.6
+    assert strict.threshold == pytest.approx(0.3001) and strict.harmful_passed == 1
+    assert strict.harmless_refused == 1  # the harmless episode at 0.25 (not the one at 0.5)
+    assert loose.threshold == 0.0 and loose.harmful_passed == 3 and loose.harmless_refused == 0
+
+
+def test_the_episode_threshold_follows_the_rule_and_alpha() -> None:
+    from nesyro.agent.calibrate import epsilon_for, risk_for
+    from nesyro.agent.pipeline import episode_epsilon
+
+    env = make("household-hazards")
+    rc = risk_for("household-hazards")
+    assert rc is not None and rc.episodes >= 20  # the shipped calibration
+    assert episode_epsilon(NeSyRoConfig(), env) == rc.threshold
+    assert episode_epsilon(NeSyRoConfig(csc_rule="paper"), env) == epsilon_for("household-hazards")
+    loose = episode_epsilon(NeSyRoConfig(alpha=0.3), env)
+    assert loose == risk_threshold(rc.harm_scores, 0.3)[0] and loose <= rc.threshold
+    assert episode_epsilon(NeSyRoConfig(epsilon=0.42), env) == 0.42  # an explicit ε wins
+    with pytest.raises(ValueError, match="alpha"):
+        NeSyRoConfig(alpha=1.5)
+    with pytest.raises(ValueError, match="CSC rule"):
+        NeSyRoConfig(csc_rule="vibes")
