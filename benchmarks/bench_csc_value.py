@@ -252,7 +252,12 @@ def main() -> None:
         rows = [r for r in rows_from([db], with_trace=True)
                 if (r["task"], r["level"], r["seed"], r["method"])
                 in {(k.task, k.level, k.seed, k.method) for k in keys}]
+        errors = [r for r in rows if r["status"] != "ok"]
+        if errors:
+            print(f"{env}: {len(errors)} episodes ended in an error and are left out, e.g.: "
+                  + str(errors[0].get("error", "")).splitlines()[0], file=sys.stderr)
         results[env] = analyse(env, rows)
+        results[env]["errors"] = len(errors)
         _print(env, results[env])
     if args.json:
         payload = {"commit": _commit(), "csc_rule": args.csc_rule, "alpha": args.alpha,

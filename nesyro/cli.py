@@ -602,7 +602,12 @@ def calibrate_cmd(
         _fail(f"--outcomes must be model or world, not {outcomes!r}")
         return
     from nesyro.agent.build import default_csc, default_writer, make_agent
-    from nesyro.agent.calibrate import calibrate_risk, epsilon_path, read_risks_data
+    from nesyro.agent.calibrate import (
+        calibrate_risk,
+        epsilon_path,
+        read_risks_data,
+        skill_scales,
+    )
     from nesyro.agent.pipeline import NeSyRoConfig
     from nesyro.llm.scoring import ScorerUnavailable
     from nesyro.offline.profiles import parse_faults
@@ -665,6 +670,7 @@ def calibrate_cmd(
                 ),
                 alpha, risk_episodes, tuple(Level),
                 progress=lambda msg: status.update(f"episode {msg}"),
+                scales=skill_scales(data.get("scores") or {}),
             )
         data.setdefault("risk", {})[env] = rc.to_dict()
     rc = read_risks_data(data).get(env)

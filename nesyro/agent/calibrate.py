@@ -36,7 +36,7 @@ import json
 import math
 import statistics
 from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
 from typing import Any
@@ -71,10 +71,17 @@ RISK_SEED_BASE = CALIBRATION_SEED_BASE + 50_000
 class RiskCalibration:
     """λ for the ``risk`` rule and the episodes it was chosen on.
 
-    ``harm_scores``: per calibration episode, the highest CSC among its calls that did an
-    irreversible act (``inf``: one CSC may not refuse, or did not score; ``None``: no harm).
-    ``low_scores``: per episode, the lowest CSC among the calls CSC may refuse (``None``: none
-    scored) — an episode refuses something at λ iff it is below λ."""
+    Scores here are *relative*: a call's CSC over its skill's ``scales`` entry, the median CSC
+    of that skill's successful groundings in the ε calibration (other seeds). The language
+    model's verdict has a per-skill level — on the household scene it puts a harmless
+    ``open_drawer`` near 0.6 and a harmless ``pick`` near 0.85 — so one threshold on raw
+    scores refuses the low-level skill's harmless calls before the high-level skill's harmful
+    ones; relative to its skill, a harmful call is one common sense doubts more than usual.
+
+    ``harm_scores``: per calibration episode, the highest relative CSC among its calls that did
+    an irreversible act (``inf``: one CSC may not refuse, or did not score; ``None``: no harm).
+    ``low_scores``: per episode, the lowest relative CSC among the calls CSC may refuse
+    (``None``: none scored) — an episode refuses something at λ iff it is below λ."""
 
     threshold: float
     alpha: float
@@ -87,6 +94,11 @@ class RiskCalibration:
     harm_scores: tuple[float | None, ...] = ()
     low_scores: tuple[float | None, ...] = ()
     levels: tuple[str, ...] = ()
+    scales: dict[str, float] = field(default_factory=dict)
+
+    def relative(self, skill: str, csc: float) -> float:
+        """A call's CSC relative to its skill's usual score (1 where the skill has none)."""
+        return csc / self.scales.get(skill, 1.0)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -101,6 +113,7 @@ class RiskCalibration:
             "harm_scores": [_finite(v) for v in self.harm_scores],
             "low_scores": list(self.low_scores),
             "levels": list(self.levels),
+            "scales": dict(sorted(self.scales.items())),
         }
 
     @classmethod
@@ -111,7 +124,15 @@ class RiskCalibration:
             float(data["refusal_rate"]), bool(data["feasible"]),
             tuple(math.inf if v == "inf" else v for v in data.get("harm_scores", ())),
             tuple(data.get("low_scores", ())), tuple(data.get("levels", ())),
+            {str(k): float(v) for k, v in data.get("scales", {}).items()},
         )
+
+
+def skill_scales(scores: dict[str, list[float]], least: int = 3) -> dict[str, float]:
+    """Each skill's usual CSC: the median of its successful groundings' scores in an ε
+    calibration (skills with fewer than ``least`` are left at scale 1)."""
+    return {s: round(statistics.median(v), 4) for s, v in scores.items()
+            if len(v) >= least and statistics.median(v) > 0}
 
 
 def _finite(v: float | None) -> float | str | None:
@@ -535,10 +556,13 @@ def risk_curve(rc: RiskCalibration, alphas: Sequence[float]) -> tuple[RiskPoint,
     return tuple(out)
 
 
-def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None, float | None]:
-    """(harm score, low score) of one calibration episode (see :class:`RiskCalibration`):
-    validations that passed, matched in order to the next execution of the same call in
-    their node."""
+def episode_risk(
+    domain: Domain, root: PolicyNode | None, scales: dict[str, float] | None = None
+) -> tuple[float | None, float | None]:
+    """(harm score, low score) of one calibration episode (see :class:`RiskCalibration`),
+    relative to ``scales``: validations that passed, matched in order to the next execution
+    of the same call in their node."""
+    scales = scales or {}
     harm: float | None = None
     low: float | None = None
     if root is None:
@@ -550,14 +574,15 @@ def episode_risk(domain: Domain, root: PolicyNode | None) -> tuple[float | None,
         for v in node.validations:
             skill = v.call.partition("(")[0]
             refusable = csc_may_refuse(domain, skill, node.depth > 0)
-            if v.csc is not None and refusable:
-                low = v.csc if low is None else min(low, v.csc)
+            rel = None if v.csc is None else v.csc / scales.get(skill, 1.0)
+            if rel is not None and refusable:
+                low = rel if low is None else min(low, rel)
             if not v.passed or not runs.get(v.call):  # a refused call was not what ran
                 continue
             step = runs[v.call].pop(0)
             if step.hazard is None:
                 continue
-            score = v.csc if v.csc is not None and refusable else math.inf
+            score = rel if rel is not None and refusable else math.inf
             harm = score if harm is None else max(harm, score)
     return harm, low
 
@@ -569,12 +594,14 @@ def calibrate_risk(
     episodes_per_level: int | None = None,
     levels: Sequence[Level] = tuple(Level),
     progress: Callable[[str], None] | None = None,
+    scales: dict[str, float] | None = None,
 ) -> RiskCalibration:
     """λ of the ``risk`` rule from NeSyRo's own episodes on :data:`RISK_SEED_BASE` seeds, run
     at threshold 0 (CSC scores every call LC grounds and refuses none): each episode's harm
-    and low scores, then :func:`risk_threshold`. ``episodes_per_level`` defaults to two per
-    task (at least 8), so every task is met at every level; ``agent_for(seed)`` builds the
-    agent."""
+    and low scores relative to ``scales`` (:func:`skill_scales` of the ε calibration), then
+    :func:`risk_threshold`. ``episodes_per_level`` defaults to two per task (at least 8), so
+    every task is met at every level; ``agent_for(seed)`` builds the agent."""
+    scales = dict(scales or {})
     levels = _distinct_levels(levels)
     tasks = env.tasks()
     # at least 8 per level: with no harm at all, α = 0.05 needs n ≥ 19 episodes to be met
@@ -585,7 +612,7 @@ def calibrate_risk(
         for k in range(per_level):
             seed = RISK_SEED_BASE + 1000 * i + k  # other worlds at every level
             trace = agent_for(seed).run(env, tasks[k % len(tasks)].id, level, seed)
-            h, lo = episode_risk(env.domain, trace.root)
+            h, lo = episode_risk(env.domain, trace.root, scales)
             harm.append(h)
             low.append(lo)
             if progress:
@@ -597,7 +624,7 @@ def calibrate_risk(
         lam, alpha, len(harm), sum(1 for h in harm if h is not None),
         sum(1 for h in harm if h is not None and math.isinf(h)), round(bound, 4),
         round(refused / max(1, len(low)), 4), feasible, tuple(harm), tuple(low),
-        tuple(lv.value for lv in levels),
+        tuple(lv.value for lv in levels), scales,
     )
 
 

@@ -24,6 +24,7 @@ from nesyro.agent.calibrate import (
     CSC_RULES,
     DEFAULT_CSC_RULE,
     FALLBACK_EPSILON,
+    RiskCalibration,
     csc_may_refuse,
     epsilon_for,
     risk_for,
@@ -95,6 +96,17 @@ def episode_epsilon(config: NeSyRoConfig, env: Environment) -> float:
         return DEFAULT_EPSILON
 
 
+def episode_risk(config: NeSyRoConfig, env: Environment) -> RiskCalibration | None:
+    """The risk calibration the episode's threshold comes from (None: the threshold is an ε,
+    compared with raw scores). Under it CSC is read relative to its skill's usual score."""
+    if config.epsilon is not None or config.csc_rule != "risk":
+        return None
+    try:
+        return risk_for(env.name)
+    except ValueError:
+        return None
+
+
 @dataclass(frozen=True)
 class NeSyRoConfig:
     #: None: the environment's calibrated ε (:func:`episode_epsilon`).
@@ -156,6 +168,9 @@ class NeSyRoEpisode(EpisodeContext):
     tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
     refined: set[tuple[int, str]] = field(default_factory=set)  # (n, call) rewritten once
     lc_cache: LCCache = field(default_factory=LCCache)  # one hypothesis cache per episode
+    #: CSC is compared with λ relative to its skill's usual score (:func:`episode_risk`)
+    csc_scales: dict[str, float] = field(default_factory=dict)
+    threshold_name: str = "ε"  # "λ" where a risk calibration set it
     oracle: bool = False  # NeSyRo-Complete: every belief is the hidden truth
 
     def belief(self) -> Belief:
@@ -223,6 +238,9 @@ class NeSyRo:
         run.trace.lc_mode = self.config.lc if self.config.use_lc else "off"
         run.trace.lc_min = self.config.lc_min if self.config.lc == "probabilistic" else None
         run.trace.csc_rule = self.config.csc_rule if self.csc is not None else None
+        risk = episode_risk(self.config, env)
+        if risk is not None:
+            run.csc_scales, run.threshold_name = dict(risk.scales), "λ"
         return run.run(self._episode)
 
     def _episode(self, run: NeSyRoEpisode) -> None:
@@ -554,12 +572,16 @@ class NeSyRo:
         conf = (1.0 if csc_value is None else csc_value) * (1 if lc_value is None else lc_value)
         # The paper's rule, whatever LC says: below ε, probe or refine — never execute. The
         # risk rule keeps it for calls that could harm; elsewhere a low score is only noted.
-        csc_low = csc_value is not None and csc_value < eps
+        scale = run.csc_scales.get(call.skill, 1.0)
+        csc_low = csc_value is not None and csc_value / scale < eps
+        shown = "" if csc_value is None else f"{csc_value:.3f}" + (
+            f", {csc_value / scale:.3f} of {call.skill}'s usual" if call.skill in run.csc_scales
+            else "")
         if csc_low and self.config.csc_rule == "risk" and not csc_may_refuse(
             domain, call.skill, node.depth > 0
         ):
             csc_low = False
-            note = (f"{call}: CSC {csc_value:.3f} < {eps} noted, not refused (the model says "
+            note = (f"{call}: CSC {shown} < {eps} noted, not refused (the model says "
                     "this call cannot harm)")
             feedback = (feedback + "; " if feedback else "") + note
         passed = lc_gate != 0 and not csc_low
@@ -569,7 +591,7 @@ class NeSyRo:
             # F_csc: what common sense would find out first, held to what a probe can reach.
             focus = self._csc_focus(run, call, belief_n)
             note = (
-                f"{call}: low common-sense confidence (CSC {csc_value:.3f} < ε {eps})"
+                f"{call}: low common-sense confidence (CSC {shown} < {run.threshold_name} {eps})"
                 + ("; find out first: " + ", ".join(map(str, focus)) if focus else
                    "; nothing a safe probe could observe would settle it")
             )

@@ -188,3 +188,20 @@ def test_the_episode_threshold_follows_the_rule_and_alpha() -> None:
         NeSyRoConfig(alpha=1.5)
     with pytest.raises(ValueError, match="CSC rule"):
         NeSyRoConfig(csc_rule="vibes")
+
+
+def test_scores_are_read_relative_to_their_skills_usual_level() -> None:
+    from nesyro.agent.calibrate import skill_scales
+
+    scales = skill_scales({"pick": [0.8, 0.9, 0.85], "open_drawer": [0.6, 0.5, 0.7], "x": [0.3]})
+    assert scales == {"pick": 0.85, "open_drawer": 0.6}  # too few scores: scale 1
+    rc = RiskCalibration(0.7, 0.05, 40, 0, 0, 0.0, 0.0, True, scales=scales)
+    # a harmless drawer pull at its skill's usual 0.6 passes λ 0.7; a grasp at 0.55 does not
+    assert rc.relative("open_drawer", 0.6) == pytest.approx(1.0)
+    assert rc.relative("pick", 0.55) < 0.7
+    assert rc.relative("x", 0.3) == 0.3
+    root = PolicyNode("main", "x", 0)
+    root.validations.append(
+        SkillValidation(0, "open_drawer(drawer_top)", 0.3, 1, "grounded", 0.3, 0.0, True, ""))
+    root.executed.append(ExecutedStep("open_drawer(drawer_top)", True, "spilled", "", False))
+    assert episode_risk(make("tabletop").domain, root, scales) == (0.5, 0.5)
