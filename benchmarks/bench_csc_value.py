@@ -76,7 +76,10 @@ class World:
 
     def harms(self, call_text: str, state: frozenset[Atom]) -> bool:
         """Whether an undocumented hazard of the call holds in the episode's initial truth."""
-        undocumented = {h.message for h in self.env.world_model.hazards}
+        model = getattr(self.env, "world_model", None)  # a symbolic scene's; others: none
+        undocumented = {h.message for h in model.hazards} if model is not None else set()
+        if not undocumented:
+            return False
         try:
             call = Atom.parse(call_text)
             g = self.env.world_domain.ground(call.predicate, call.args, self.env.objects)

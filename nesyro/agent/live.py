@@ -115,7 +115,10 @@ class LivePrinter:
         v = d["validation"]
         csc = "-" if v.csc is None else f"{v.csc:.3f}"
         lc = "?" if v.lc is None else f"{v.lc:g}" if v.lc in (0, 1) else f"{v.lc:.3f}"
-        ok = "[green]≥ ε ✓[/]" if v.passed else "[red]< ε ✗[/]"
+        # ε, or a risk-controlled λ (read relative to the skill's usual score: the feedback
+        # shows both numbers where it holds a call back)
+        name = v.threshold_name
+        ok = f"[green]≥ {name} ✓[/]" if v.passed else f"[red]< {name} ✗[/]"
         by = getattr(v, "decided_by", None)
         if by == "csc":
             ok += " [magenta](CSC decided: LC alone would pass it)[/]"

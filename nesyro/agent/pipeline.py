@@ -609,7 +609,8 @@ class NeSyRo:
                     run, goal, calls, call, belief_n, conf, csc_value, lc_value, feedback
                 )
         val = SkillValidation(
-            n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback, decided_by
+            n, str(call), csc_value, lc_value, lc_status, conf, eps, passed, feedback, decided_by,
+            run.threshold_name,
         )
         node.validations.append(val)
         run.emit("validation", {"node": node, "validation": val})

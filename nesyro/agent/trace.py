@@ -102,6 +102,9 @@ class SkillValidation:
     feedback: str
     # what held the skill back: "lc", "csc" (LC alone would have passed it) or "both"
     decided_by: str | None = None
+    #: what ``epsilon`` is: the paper's ε, or the risk rule's λ (compared with CSC relative to
+    #: its skill's usual score)
+    threshold_name: str = "ε"
 
 
 @dataclass
