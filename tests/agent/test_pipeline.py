@@ -204,15 +204,22 @@ def test_an_unreadable_instruction_is_a_failed_policy_not_an_error(fd) -> None:
 
 def test_an_unset_epsilon_is_the_environments_calibrated_one(fd: FastDownward) -> None:
     """NeSyRo built in Python without an ε judges an environment by that environment's
-    calibrated ε (as `nesyro run` does), an explicit ε wins, and an environment nobody
-    registered falls back to the default rather than to some domain's file."""
-    from nesyro.agent.calibrate import epsilon_for
+    calibrated threshold (as `nesyro run` does) — its ε under the paper's rule, its λ under
+    the risk rule — an explicit ε wins, and an environment nobody registered falls back to the
+    default rather than to some domain's file."""
+    from nesyro.agent.calibrate import epsilon_for, risk_for
     from nesyro.agent.pipeline import DEFAULT_EPSILON, episode_epsilon
 
     tabletop_eps = epsilon_for("tabletop")
     assert tabletop_eps != DEFAULT_EPSILON
-    trace = agent("nesyro-no-csc", fd).run(make("tabletop"), "interaction-one", "high", 0)
+    trace = agent("nesyro-no-csc", fd, csc_rule="paper").run(
+        make("tabletop"), "interaction-one", "high", 0
+    )
     assert trace.epsilon == tabletop_eps
+    risk = risk_for("tabletop")
+    assert risk is not None
+    trace = agent("nesyro-no-csc", fd).run(make("tabletop"), "interaction-one", "high", 0)
+    assert trace.epsilon == risk.threshold
     trace = agent("nesyro-no-csc", fd, epsilon=0.05).run(
         make("tabletop"), "interaction-one", "high", 0
     )
