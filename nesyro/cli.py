@@ -630,6 +630,10 @@ def calibrate_cmd(
         if risk_episodes is not None and risk_episodes < 1:
             raise ValueError(f"--risk-episodes must be at least 1, got {risk_episodes}")
         path = output or str(epsilon_path(env))
+        previous = _calibration_file(path)
+        if keep_epsilon and "epsilon" not in previous:
+            raise ValueError(f"--keep-epsilon: {path} holds no ε to keep; calibrate without it "
+                             "first")
         # walks follow optimal plans; episodes run NeSyRo on the benchmark's planner (the
         # optimal configuration lacks features LC's problems use)
         planner = (FastDownward(timeout_s=30.0) if how == "episodes"
@@ -638,17 +642,6 @@ def calibrate_cmd(
             csc = default_csc(env)
     except (ValueError, PlannerUnavailable, ScorerUnavailable) as e:
         _fail(str(e))
-        return
-    from pathlib import Path
-
-    previous: dict[str, Any] = {}
-    if Path(path).is_file():
-        try:
-            previous = json.loads(Path(path).read_text("utf-8"))
-        except ValueError:
-            previous = {}
-    if keep_epsilon and "epsilon" not in previous:
-        _fail(f"--keep-epsilon: {path} holds no ε to keep; calibrate without it first")
         return
     data: dict[str, Any] = dict(previous)
     if not keep_epsilon:
@@ -685,6 +678,17 @@ def calibrate_cmd(
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
     err.print(f"written to {path}")
+
+
+def _calibration_file(path: str) -> dict[str, Any]:
+    """A calibration file's JSON ({} if it is missing or not JSON: it is then written anew)."""
+    from pathlib import Path
+
+    try:
+        data = json.loads(Path(path).read_text("utf-8"))
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
 
 
 def _calibrate_epsilon(

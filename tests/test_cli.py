@@ -92,6 +92,9 @@ def test_bad_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> Non
         (("--levels", "medium"), "unknown observability level"),
         (("--levels", ","), "--levels names no level"),
         (("--source", "episodes", "--outcomes", "model"), "--outcomes model is for walks"),
+        (("--alpha", "1.5"), "--alpha must be in (0, 1)"),
+        (("--risk-episodes", "0"), "--risk-episodes must be at least 1"),
+        (("--keep-epsilon",), "holds no ε to keep"),
     ],
 )
 def test_bad_calibration_input_is_one_line_exit_2(
@@ -102,6 +105,29 @@ def test_bad_calibration_input_is_one_line_exit_2(
     assert needle in res.stderr and "Traceback" not in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "eps.json").exists()
+
+
+def test_calibrate_writes_epsilon_and_lambda_and_says_when_alpha_cannot_be_met(
+    tmp_path: Path,
+) -> None:
+    """The whole command on a small budget: ε from walks, λ from 8 episodes — too few for α
+    0.05 (n + 1 < 1/α), which it must say rather than ship a λ that promises nothing."""
+    out = tmp_path / "eps.json"
+    res = subprocess.run(
+        [sys.executable, "-m", "nesyro.cli", "calibrate", "--env", "household-hazards",
+         "--probes", "1", "--risk-episodes", "2", "--output", str(out)],
+        capture_output=True, text=True, timeout=900,
+    )
+    assert res.returncode == 0, res.stderr
+    data = json.loads(out.read_text(encoding="utf-8"))
+    risk = data["risk"]["household-hazards"]
+    assert data["epsilon"] > 0 and risk["episodes"] == 8 and not risk["feasible"]
+    assert risk["threshold"] == 1.0 and set(risk["scales"]) <= set(data["scores"])
+    assert "INFEASIBLE" in res.stdout and "ε =" in res.stdout and "λ = 1.0" in res.stdout
+    # λ alone, keeping the ε just written
+    again = run("calibrate", "--env", "household-hazards", "--keep-epsilon", "--no-risk",
+                "--output", str(out))
+    assert again.returncode == 0 and json.loads(out.read_text())["epsilon"] == data["epsilon"]
 
 
 def test_missing_planner_binary_is_one_line_exit_2(monkeypatch) -> None:
