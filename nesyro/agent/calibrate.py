@@ -478,8 +478,9 @@ def csc_may_refuse(domain: Domain, skill: str, in_probe: bool) -> bool:
     """Whether, under the ``risk`` rule, CSC may refuse a call of ``skill``: not where the
     robot's own model says no harm is possible — a sensing-only skill (it changes nothing), a
     probe-safe one (the domain's statement that it harms nothing whatever the state), or any
-    call of a probe (probes are written from probe-safe skills to resolve a doubt; refusing
-    one would loop). A low score there becomes a note in the trace, not a refusal."""
+    call of a probe (probes are written from probe-safe skills — or ``probe_when_safe`` ones,
+    which LC admits only where their hazards are known not to apply — to resolve a doubt;
+    refusing one would loop). A low score there becomes a note in the trace, not a refusal."""
     if in_probe:
         return False
     try:

@@ -255,6 +255,7 @@ def trace_view_model(
             "writer",
             "csc_model",
             "epsilon",
+            "csc_rule",
             "lc_mode",
             "lc_min",
             "noise",

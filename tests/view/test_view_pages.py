@@ -69,6 +69,7 @@ def test_header_names_the_episode(page_of: Any, trace_file: Path, probe_trace: d
     assert fields["csc_model"] == (t["csc_model"] or "none")
     assert fields["ε"] == f"{t['epsilon']:.4f}"
     assert fields["lc_mode"] == t["lc_mode"]
+    assert fields["csc_rule"] == (t.get("csc_rule") or "none")
 
 
 def test_every_skill_appears_with_its_scores(

@@ -49,7 +49,8 @@
       ["instruction", d.instruction],
       ["level", d.level], ["seed", d.seed], ["method", d.method], ["env", d.env],
       ["writer", d.writer], ["CSC model", d.csc_model || "none"],
-      ["ε", fmt(d.epsilon, 4)], ["LC mode", d.lc_mode || "none"],
+      ["ε", fmt(d.epsilon, 4)], ["CSC rule", d.csc_rule || "none"],
+      ["LC mode", d.lc_mode || "none"],
     ];
     if (d.noise) fields.push(["noise", d.noise]);
     var outcome = [
@@ -103,7 +104,8 @@
       "data-decided-by": s.decided_by || "" },
       h("div", { class: "skill-head" },
         h("code", { class: "call", text: "f" + s.index + " " + s.call }),
-        badge(s.passed ? "passed" : "below ε", s.passed ? "good" : "bad"),
+        badge(s.passed ? "passed" : "below " + (s.threshold_name || "ε"),
+          s.passed ? "good" : "bad"),
         badge("LC: " + s.lc_status, "muted"), decided),
       h("div", { class: "scores" },
         scoreBar("CSC", "csc", s.csc, s.csc === null ? "—" : fmt(s.csc), s.epsilon),
