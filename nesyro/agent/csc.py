@@ -282,8 +282,8 @@ class CommonSenseConfidence:
     def word_stem(self, call: SkillCall, said: str) -> str:
         """A question on what is said of one object, alone: with the belief's literals beside
         it a small model copies the nearest literal demo and overlooks the words (measured on
-        Gemma 3 270M: "a paper bag that still holds the car keys" moved the facts' verdict on
-        throwing it away from 0.864 to 0.845). Demonstrations that carry a description, of
+        Gemma 3 270M: throwing away "a paper bag that still holds the car keys" got the facts'
+        verdict 0.845, "an empty paper bag" 0.864). Demonstrations that carry a description, of
         this skill where there are any, nearest by their words, balanced by outcome."""
         text = said.partition(": ")[2]
         lines = []
