@@ -380,6 +380,8 @@ def run_cmd(
         _fail(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
     if csc_rule not in CSC_RULES:
         _fail(f"unknown CSC rule {csc_rule!r}; rules are: {', '.join(CSC_RULES)}")
+    if alpha is not None and not 0.0 < alpha < 1.0:
+        _fail(f"--alpha must be in (0, 1), got {alpha}")
     if instruction is not None and not instruction.strip():
         _fail("--instruction is empty")
     try:

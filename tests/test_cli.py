@@ -130,6 +130,16 @@ def test_calibrate_writes_epsilon_and_lambda_and_says_when_alpha_cannot_be_met(
     assert again.returncode == 0 and json.loads(out.read_text())["epsilon"] == data["epsilon"]
 
 
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [(("--csc-rule", "vibes"), "unknown CSC rule"), (("--alpha", "2"), "--alpha must be in")],
+)
+def test_bad_csc_rule_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> None:
+    res = run("run", *args)
+    assert res.returncode == 2 and needle in res.stderr and "Traceback" not in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
 def test_missing_planner_binary_is_one_line_exit_2(monkeypatch) -> None:
     monkeypatch.setenv("NESYRO_DOWNWARD", "/nonexistent/downward")
     res = run("episode")
