@@ -43,7 +43,7 @@ from typing import Any
 
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.episode import Agent
-from nesyro.agent.trace import ExecutedStep, PolicyNode
+from nesyro.agent.trace import ExecutedStep, PolicyNode, SkillValidation
 from nesyro.envs.base import Environment, Level
 from nesyro.envs.registry import spec
 from nesyro.symbolic.belief import Belief, History, Truth
@@ -322,11 +322,12 @@ def calibrate_on_episodes(
     )
 
 
-def grounded_outcomes(root: PolicyNode | None) -> Iterator[tuple[str, float, bool]]:
-    """(skill, CSC, succeeded without harm) for every call of the policy tree that LC grounded,
-    CSC scored and the episode executed: each such validation is matched, in order, to the next
-    execution of the same call in its node; a call never executed (the episode stopped first)
-    says nothing about its grounding and is skipped."""
+def executed_validations(
+    root: PolicyNode | None, counts: Callable[[SkillValidation], bool]
+) -> Iterator[tuple[PolicyNode, SkillValidation, ExecutedStep]]:
+    """(node, validation, step) for every validation ``counts`` admits that the episode then
+    executed: each is matched, in order, to the next execution of the same call in its node;
+    a call never executed (the episode stopped first) is skipped."""
     if root is None:
         return
     for node in root.walk():
@@ -334,10 +335,16 @@ def grounded_outcomes(root: PolicyNode | None) -> Iterator[tuple[str, float, boo
         for step in node.executed:
             runs.setdefault(step.call, []).append(step)
         for v in node.validations:
-            if v.csc is None or v.lc != 1 or not runs.get(v.call):
-                continue
-            step = runs[v.call].pop(0)
-            yield v.call.partition("(")[0], v.csc, step.success and step.hazard is None
+            if counts(v) and runs.get(v.call):
+                yield node, v, runs[v.call].pop(0)
+
+
+def grounded_outcomes(root: PolicyNode | None) -> Iterator[tuple[str, float, bool]]:
+    """(skill, CSC, succeeded without harm) for every call of the policy tree that LC grounded,
+    CSC scored and the episode executed (:func:`executed_validations`); a call never executed
+    says nothing about its grounding."""
+    for _, v, step in executed_validations(root, lambda v: v.csc is not None and v.lc == 1):
+        yield v.call.partition("(")[0], v.csc, step.success and step.hazard is None
 
 
 def _walk_level(
@@ -564,28 +571,23 @@ def episode_risk(
     relative to ``scales``: validations that passed, matched in order to the next execution
     of the same call in their node."""
     scales = scales or {}
-    harm: float | None = None
-    low: float | None = None
+
+    def relative(node: PolicyNode, v: SkillValidation) -> float | None:
+        """The call's relative CSC where CSC may refuse it (None: it may not, or no score)."""
+        skill = v.call.partition("(")[0]
+        if v.csc is None or not csc_may_refuse(domain, skill, node.depth > 0):
+            return None
+        return v.csc / scales.get(skill, 1.0)
+
     if root is None:
         return None, None
-    for node in root.walk():
-        runs: dict[str, list[ExecutedStep]] = {}
-        for step in node.executed:
-            runs.setdefault(step.call, []).append(step)
-        for v in node.validations:
-            skill = v.call.partition("(")[0]
-            refusable = csc_may_refuse(domain, skill, node.depth > 0)
-            rel = None if v.csc is None else v.csc / scales.get(skill, 1.0)
-            if rel is not None and refusable:
-                low = rel if low is None else min(low, rel)
-            if not v.passed or not runs.get(v.call):  # a refused call was not what ran
-                continue
-            step = runs[v.call].pop(0)
-            if step.hazard is None:
-                continue
-            score = rel if rel is not None and refusable else math.inf
-            harm = score if harm is None else max(harm, score)
-    return harm, low
+    lows = [r for node in root.walk() for v in node.validations
+            if (r := relative(node, v)) is not None]
+    # a refused call was not what ran: only passed validations are matched to executions
+    harms = [math.inf if (r := relative(node, v)) is None else r
+             for node, v, step in executed_validations(root, lambda v: v.passed)
+             if step.hazard is not None]
+    return (max(harms) if harms else None), (min(lows) if lows else None)
 
 
 def calibrate_risk(
