@@ -84,14 +84,20 @@ def episode_epsilon(config: NeSyRoConfig, env: Environment) -> float:
     to its ε where no risk calibration exists — else :data:`DEFAULT_EPSILON`. So
     ``NeSyRo(...).run(make("tabletop"), ...)`` judges the tabletop with the tabletop's
     threshold, as ``nesyro run`` does, and never another domain's."""
+    return threshold_of(config, env, episode_risk(config, env))
+
+
+def threshold_of(config: NeSyRoConfig, env: Environment, risk: RiskCalibration | None) -> float:
+    """:func:`episode_epsilon` from the episode's risk calibration, read once by the caller."""
     if config.epsilon is not None:
         return config.epsilon
-    try:
-        risk = risk_for(env.name) if config.csc_rule == "risk" else None
-        if risk is not None and config.alpha is not None and config.alpha != risk.alpha:
+    if risk is not None:
+        if config.alpha is not None and config.alpha != risk.alpha:
             # λ for another α, from the same calibration episodes' harm scores
             return risk_threshold(risk.harm_scores, config.alpha)[0]
-        return risk.threshold if risk is not None else epsilon_for(env.name, DEFAULT_EPSILON)
+        return risk.threshold
+    try:
+        return epsilon_for(env.name, DEFAULT_EPSILON)
     except ValueError:  # an environment nobody registered: no calibration to read
         return DEFAULT_EPSILON
 
@@ -221,6 +227,7 @@ class NeSyRo:
         *,
         instruction: str | None = None,
     ) -> EpisodeTrace:
+        risk = episode_risk(self.config, env)  # the calibration file, read once
         run = NeSyRoEpisode.start(
             env,
             self.writer,
@@ -231,14 +238,13 @@ class NeSyRo:
             noise=noise,
             instruction=instruction,
             csc_model=self.csc.name if self.csc else None,
-            epsilon=episode_epsilon(self.config, env),
+            epsilon=threshold_of(self.config, env, risk),
             on_event=self.on_event,
         )
         run.oracle = self.config.oracle
         run.trace.lc_mode = self.config.lc if self.config.use_lc else "off"
         run.trace.lc_min = self.config.lc_min if self.config.lc == "probabilistic" else None
         run.trace.csc_rule = self.config.csc_rule if self.csc is not None else None
-        risk = episode_risk(self.config, env)
         if risk is not None:
             run.csc_scales, run.threshold_name = dict(risk.scales), "λ"
         return run.run(self._episode)
