@@ -603,9 +603,12 @@ def calibrate_cmd(
     if outcomes not in ("model", "world"):
         _fail(f"--outcomes must be model or world, not {outcomes!r}")
         return
+    from pathlib import Path
+
     from nesyro.agent.build import default_csc, default_writer, make_agent
     from nesyro.agent.calibrate import (
         calibrate_risk,
+        calibration_data,
         epsilon_path,
         read_risks_data,
         skill_scales,
@@ -632,7 +635,10 @@ def calibrate_cmd(
         if risk_episodes is not None and risk_episodes < 1:
             raise ValueError(f"--risk-episodes must be at least 1, got {risk_episodes}")
         path = output or str(epsilon_path(env))
-        previous = _calibration_file(path)
+        try:
+            previous = calibration_data(Path(path))
+        except OSError:  # unreadable: written anew
+            previous = {}
         if keep_epsilon and "epsilon" not in previous:
             raise ValueError(f"--keep-epsilon: {path} holds no ε to keep; calibrate without it "
                              "first")
@@ -680,17 +686,6 @@ def calibrate_cmd(
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(json.dumps(data, indent=2, sort_keys=True) + "\n")
     err.print(f"written to {path}")
-
-
-def _calibration_file(path: str) -> dict[str, Any]:
-    """A calibration file's JSON ({} if it is missing or not JSON: it is then written anew)."""
-    from pathlib import Path
-
-    try:
-        data = json.loads(Path(path).read_text("utf-8"))
-    except (OSError, ValueError):
-        return {}
-    return data if isinstance(data, dict) else {}
 
 
 def _calibrate_epsilon(

@@ -436,13 +436,22 @@ def conformal_threshold(scores: Sequence[float], coverage: float) -> float:
     return ordered[min(k, len(ordered)) - 1]
 
 
+def calibration_data(path: Path | None) -> dict[str, Any]:
+    """A calibration file's JSON: {} where there is none, or it is not a JSON object."""
+    if path is None:
+        return {}
+    try:
+        data = json.loads(path.read_text("utf-8"))
+    except (FileNotFoundError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
 def read_epsilon(path: Path | None, default: float = FALLBACK_EPSILON) -> float:
     """ε from a calibration file written by ``nesyro calibrate``; ``default`` without one."""
-    if path is None:
-        return default
     try:
-        return float(json.loads(path.read_text("utf-8"))["epsilon"])
-    except (FileNotFoundError, KeyError, ValueError, TypeError):
+        return float(calibration_data(path)["epsilon"])
+    except (KeyError, ValueError, TypeError):
         return default
 
 
@@ -454,12 +463,7 @@ def epsilon_for(env: str, default: float = FALLBACK_EPSILON) -> float:
 def read_risks(path: Path | None) -> dict[str, RiskCalibration]:
     """The ``risk`` rule's calibrations in a file ``nesyro calibrate`` wrote, by environment
     (environments sharing a file — the household scenes — each keep their own)."""
-    if path is None:
-        return {}
-    try:
-        return read_risks_data(json.loads(path.read_text("utf-8")))
-    except (FileNotFoundError, ValueError):
-        return {}
+    return read_risks_data(calibration_data(path))
 
 
 def read_risks_data(data: dict[str, Any]) -> dict[str, RiskCalibration]:
