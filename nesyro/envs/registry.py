@@ -70,6 +70,9 @@ class EnvSpec:
 
 
 _SPECS: dict[str, EnvSpec] = {}
+#: ``prefix:rest`` names resolved by a plug-in (a world file: ``pyrobosim:my_flat.yaml``)
+_FAMILIES: dict[str, Callable[[str], EnvSpec]] = {}
+_RESOLVED: dict[str, EnvSpec] = {}  # family names met so far (not listed by names())
 _loaded = False
 
 
@@ -78,6 +81,14 @@ def register(spec: EnvSpec) -> None:
     if not isinstance(spec, EnvSpec):
         raise TypeError(f"register() takes an EnvSpec, not {type(spec).__name__}")
     _SPECS[spec.name] = spec
+
+
+def register_family(prefix: str, resolve: Callable[[str], EnvSpec]) -> None:
+    """Let ``prefix:REST`` name an environment: ``resolve(REST)`` builds its spec on first use
+    (a plug-in whose environments are files a user writes)."""
+    if not prefix or ":" in prefix or any(c.isspace() for c in prefix):
+        raise ValueError(f"environment family prefix {prefix!r} must be one word without ':'")
+    _FAMILIES[prefix] = resolve
 
 
 def load_plugins(entry_points: Iterable[metadata.EntryPoint] | None = None) -> None:
@@ -137,8 +148,16 @@ def specs() -> tuple[EnvSpec, ...]:
 
 def spec(name: str) -> EnvSpec:
     load_plugins()
-    found = _SPECS.get(name)
+    found = _SPECS.get(name) or _RESOLVED.get(name)
+    prefix, sep, rest = name.partition(":")
+    if found is None and sep and prefix in _FAMILIES:
+        found = _RESOLVED[name] = _FAMILIES[prefix](rest)
     if found is None:
+        if sep:
+            raise ValueError(
+                f"unknown environment family {prefix!r} in {name!r}; families: "
+                f"{', '.join(sorted(_FAMILIES)) or 'none'}"
+            )
         raise ValueError(
             f"unknown environment {name!r}; available: {', '.join(sorted(_SPECS)) or 'none'}"
         )

@@ -117,7 +117,7 @@ def init_facts(domain: Domain, objects: Iterable[Obj], belief: Belief) -> list[s
 
 
 GOAL_ACTION = "reach_goal__"
-_MARKER = re.compile(r"\((g\d+target__) ")
+_MARKER = re.compile(r"\((g\d+(?:target|category)__) ")
 GOAL_FLAG = "goal_reached__"
 
 
@@ -129,9 +129,15 @@ def _subgoal_parts(
     xs = [f"?{tag}x{i}" for i in range(sg.count)]
     params = [f"{x} - {sg.subject_type}" for x in xs]
     parts: list[str] = [f"(not (= {a} {b}))" for i, a in enumerate(xs) for b in xs[i + 1 :]]
+    category = sg.category
+    if category and category not in {c.name for c in domain.constants}:
+        # a category that is a problem object (a PyRoboSim world's own): marked like a target
+        category = f"?{tag}c"
+        params.append(f"{category} - {domain.conventions.category_type}")
+        parts.append(f"({tag}category__ {category})")
     for i, x in enumerate(xs):
-        if sg.category:
-            parts.append(f"({domain.conventions.identity} {x} {sg.category})")
+        if category:
+            parts.append(f"({domain.conventions.identity} {x} {category})")
         if sg.target is None:
             parts.append(f"({sg.relation} {x})")
         elif sg.target in domain.type_names:
@@ -194,10 +200,15 @@ def planning_task(
     subgoals = [g for g in goal if isinstance(g, Subgoal)]
     dom = domain_pddl(domain, _goal_action(domain, subgoals, objects) if subgoals else None)
     objs = " ".join(f"{o.name} - {o.type}" for o in sorted(objects))
+    constants = {c.name for c in domain.constants}
     markers = [
         f"(g{i}target__ {sg.target})"
         for i, sg in enumerate(subgoals)
         if sg.target is not None and sg.target not in domain.type_names
+    ] + [
+        f"(g{i}category__ {sg.category})"
+        for i, sg in enumerate(subgoals)
+        if sg.category and sg.category not in constants
     ]
     init = "\n    ".join(sorted(init_facts(domain, objects, belief) + markers))
     prob = (
