@@ -231,10 +231,14 @@ def world_of(env: Environment, task: str, seed: int) -> Hashable:
     (LavaCrossingS9N2's first 100 seeds draw 76 grids) — so the state is completed by what the
     environment shows of the episode: the first frame it films (:class:`~nesyro.envs.base
     .Recordable`: the rendered layout), else its reset's observation and info less the seed.
-    Equal worlds give equal keys; a key that merges worlds the environment does not tell apart
-    only skips more walks."""
+    An environment whose ``state_is_world`` is true (PyRoboSim: where every object stands, which
+    doors are shut and locked) is keyed by its state alone. Equal worlds give equal keys; a key
+    that merges worlds the environment does not tell apart only skips more walks."""
     if isinstance(env, SymbolicEnv):
         env.reset(seed, {"task": task, **DOCUMENTED_WORLD})
+        return env.state
+    if getattr(env, "state_is_world", False):  # its state names everything its seed draws
+        env.reset(seed, {"task": task})
         return env.state
     if isinstance(env, Recordable):
         with tempfile.TemporaryDirectory(prefix="nesyro-demo-world-") as tmp:

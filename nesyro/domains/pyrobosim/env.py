@@ -10,15 +10,16 @@ taken fresh from the world when asked — never from the robot's belief. IA coun
 did: an object that is not waste ending on a disposal spot.
 
 What the seed draws (the same at every level): where each object stands (half of them moved
-to another open spot, never one that already satisfies the goal or lies inside a room the task
-shuts), and which door of a shut room stays unlocked.
+to another open spot), except that a spot the goal names is cleared (PyRoboSim's spots are
+small: a full one cannot take what the task brings), the goal never holds at reset and what it
+needs never lies inside a room the task shuts; and which door of a shut room stays unlocked.
 
 Observability levels on PyRoboSim's own partial observability (``partial_obs_objects``: the
 robot knows only objects it has detected):
 
 * Complete — every object known (PyRoboSim's full observability).
-* High / Low — the robot has detected all objects but more than half / one of them; the others
-  (where they stand and what they are) are unknown until ``detect`` at their spot.
+* High / Low — the robot has detected all objects but more than half / one of them; where the
+  others stand is unknown (the map says where they were put) until ``detect`` at their spot.
 * Stochastic — a random number undetected, and PyRoboSim's ``detect`` misses one time in four
   (``ExecutionOptions(success_probability=0.75)``, seeded).
 """
@@ -27,7 +28,7 @@ from __future__ import annotations
 
 import random
 import re
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -69,8 +70,14 @@ def load_world(path: Path) -> Any:
         logging.disable(logging.NOTSET)
     for robot in world.robots:
         robot.stop_sensor_threads()
+        if robot.path_executor is not None:
+            # its validator is a wall-clock thread, meaningless at nesyro's fastest real-time
+            # factor (it aborts sound paths); closed doors are checked before a path is
+            # followed instead (executor.InProcessClient)
+            robot.path_executor.validate_during_execution = False
         robot.logger.setLevel(logging.ERROR)
     world.logger.setLevel(logging.ERROR)
+    logging.getLogger("pyrobosim").setLevel(logging.ERROR)  # its global logger
     if not world.robots:
         raise ValueError(f"{path}: the world has no robot; add one under 'robots:'")
     return world
@@ -80,10 +87,17 @@ class PyRoboSimEnv:
     """Environment protocol over one PyRoboSim world file; see the module docstring."""
 
     domain = DOMAIN
+    #: what a seed draws (objects' spots, doors shut and locked) is all in the state, so
+    #: demonstration walks tell worlds apart by it (``nesyro.agent.demo_gen.world_of``)
+    state_is_world = True
 
     def __init__(self, name: str, world_file: Path,
-                 tasks: tuple[WorldTask, ...] | None = None) -> None:
+                 tasks: tuple[WorldTask, ...] | None = None,
+                 client: Callable[[Any, str], ActionClient] = InProcessClient) -> None:
+        """``client(world, robot_name)`` builds the action client each episode sends its
+        skills through (default: PyRoboSim in this process; ``docs/ros2.md``: a ROS 2 one)."""
         self.name = name
+        self._client_factory = client
         self.world_file = Path(world_file)
         self.world: Any = None
         self.client: ActionClient | None = None
@@ -127,25 +141,27 @@ class PyRoboSimEnv:
 
         np.random.seed(seed % (2**32))  # PyRoboSim samples poses from numpy's global generator
         self.world = load_world(self.world_file)
-        self.client = InProcessClient(self.world, self.world.robots[0].name)
+        self.client = self._client_factory(self.world, self.world.robots[0].name)
         self._task, self._spoiled, self._ia = wt, set(), 0
         rng = random.Random(f"{self.name}:{wt.task.id}:{seed}")
+        mapped = {(o.name, o.parent.name) for o in self.world.objects if o.parent is not None}
         self._arrange(wt, rng)
         self._objects = self._read_objects()
-        self._static = self._read_static()
+        self._static = self._read_static() | {Atom("mapped", m) for m in mapped}
         self._state = self._read_state()
         items = DOMAIN.objects_of(self._objects, "item")
         spots = DOMAIN.objects_of(self._objects, "spot")
-        cats = DOMAIN.objects_of(self._objects, "category")
+        # the spots the instruction names are in view of the task (cleared at reset): only
+        # the other spots can hide an object
+        named = {sg.target for sg in wt.task.goal if sg.target}
         self._essentials = tuple(
-            EssentialObs(f"where {x} is and what it is",
-                         frozenset({Atom("on", (x, s)) for s in spots}
-                                   | {Atom("is_a", (x, c)) for c in cats}))
+            EssentialObs(f"where {x} is",
+                         frozenset(Atom("on", (x, s)) for s in spots if s not in named))
             for x in items)
         lrng = random.Random(f"{self.name}:{seed}:{level.value}")
         k = hidden_count(level, len(self._essentials), lrng)
         self._hidden = tuple(sorted(lrng.sample(self._essentials, k), key=lambda e: e.label))
-        robot = self.client.robot()  # type: ignore[union-attr]
+        robot = self.world.robots[0]
         hidden_items = {next(iter(e.atoms)).args[0] for e in self._hidden}
         if level is not Level.COMPLETE:
             robot.partial_obs_objects = True
@@ -189,7 +205,10 @@ class PyRoboSimEnv:
         if refusal is not None:
             success, message = False, refusal
         else:
-            result = self.client.send_goal(self._goal_of(call))
+            for goal in self._goals_of(call):
+                result = self.client.send_goal(goal)
+                if not result.succeeded:
+                    break
             success, status = result.succeeded, result.execution_status
             message = f"{call}: {'done' if success else self._plain(call, result.message)}"
             if success:
@@ -197,12 +216,12 @@ class PyRoboSimEnv:
         self._state = self._read_state()
         if hazard:
             message += f" — {hazard}"
-        if self._recorder is not None:
-            self._recorder.capture(self.world, message)
+        still = None if self._recorder is None else self._recorder.capture(self.world, message)
         obs = self._observation(frozenset(learnt_true), frozenset(learnt_false), message,
                                 call, success)
         return obs, {"success": success, "hazard": hazard,
-                     "documented": True if hazard else None, "execution_status": status}
+                     "documented": True if hazard else None, "execution_status": status,
+                     "still": None if still is None else str(still)}
 
     @property
     def objects(self) -> tuple[Obj, ...]:
@@ -293,10 +312,11 @@ class PyRoboSimEnv:
 
         for obj in sorted(w.objects, key=lambda o: o.name):
             here = obj.parent
-            must = not allowed(obj, here)
+            must = not allowed(obj, here) or here.name in goal_spots
             if not must and rng.random() >= 0.5:
                 continue
-            options = [s for s in ordinary if s is not here and allowed(obj, s)]
+            options = [s for s in ordinary
+                       if s is not here and allowed(obj, s) and s.name not in goal_spots]
             if options:
                 w.update_object(obj, loc=rng.choice(options))
         for name in wt.close:
@@ -316,23 +336,11 @@ class PyRoboSimEnv:
         """What never changes: the floor plan, and which placements would spoil what."""
         w = self.world
         atoms: set[Atom] = set()
-        rooms: dict[str, list[str]] = {r.name: [] for r in w.rooms}
-        base: dict[str, list[str]] = {r.name: [r.name] for r in w.rooms}
         for s in _spawns(w):
-            room = s.parent.parent.name
-            atoms.add(Atom("in_room", (s.name, room)))
-            base[room].append(s.name)
-        joins: dict[str, list[str]] = {r: [] for r in rooms}
+            atoms.add(Atom("in_room", (s.name, s.parent.parent.name)))
         for h in w.hallways:
-            for r in (h.room_start.name, h.room_end.name):
-                joins[r].append(h.name)
-        for r in rooms:
-            members = base[r] + joins[r]
-            atoms |= {Atom("near", (p, q)) for p in base[r] for q in members if p != q}
-        for h in w.hallways:
-            for r in (h.room_start.name, h.room_end.name):
-                atoms |= {Atom("leads_to", (h.name, q))
-                          for q in base[r] + joins[r] if q != h.name}
+            a, b = h.room_start.name, h.room_end.name
+            atoms |= {Atom("connects", (h.name, a, b)), Atom("connects", (h.name, b, a))}
         disposal = [s.name for s in _spawns(w) if DISPOSAL.search(s.parent.category or "")]
         for o in w.objects:
             if not WASTE.search(o.category or ""):
@@ -343,7 +351,7 @@ class PyRoboSimEnv:
         from pyrobosim.core.locations import ObjectSpawn
 
         w = self.world
-        robot = w.get_robot_by_name(self.client.robot_name if self.client else "robot")
+        robot = w.robots[0]
         atoms = set(self._static)
         atoms |= {Atom("open", (r.name,)) for r in w.rooms}
         for s in _spawns(w):
@@ -365,47 +373,46 @@ class PyRoboSimEnv:
             atoms.add(Atom("holding", (held.name,)))
         else:
             atoms.add(Atom("hand_empty", ()))
-        where = _place_name(robot.location)
-        if where is not None:
-            atoms.add(Atom("at", (where,)))
+        atoms |= {Atom("reachable", (r,)) for r in _reachable(w, robot)}
         atoms |= {Atom("spoiled", (x,)) for x in self._spoiled}
         return frozenset(atoms)
 
     # -- a step ------------------------------------------------------------------------------
     def _refusal(self, call: SkillCall) -> str | None:
-        """Where PyRoboSim would act on something other than the call names (its place,
-        pick-by-location, detect and open act where the robot stands, on what it holds)."""
-        robot = self.client.robot()  # type: ignore[union-attr]
-        here = _place_name(robot.location)
+        """Where PyRoboSim would act on something other than the call names: ``place`` puts
+        down whatever the robot holds; a hallway is opened from the room it is reached from."""
+        robot = self.world.robots[0]
         held = robot.manipulated_object
         a = call.args
-        if call.skill in ("go_to", "go_through", "detect", "open", "close") and here != a[0]:
-            return f"{call}: the robot is at {here}, not at {a[0]}"
-        if call.skill in ("pick", "place") and here != a[1]:
-            return f"{call}: the robot is at {here}, not at {a[1]}"
         if call.skill == "place" and (held is None or held.name != a[0]):
             return f"{call}: the robot does not hold {a[0]}"
-        if call.skill == "go_to" and Atom("near", (a[0], a[1])) not in self._static:
-            return f"{call}: {a[1]} is not in the same room as {a[0]} (go through a hallway)"
-        if call.skill == "go_through" and Atom("leads_to", (a[0], a[1])) not in self._static:
-            return f"{call}: {a[0]} does not lead to {a[1]}"
-        if call.skill == "pick":
-            obj = self.world.get_object_by_name(a[0])
-            if obj is not None and obj.parent is not None and obj.parent.name != a[1] \
-                    and obj in robot.get_known_objects():
-                return f"{call}: {a[0]} is not on {a[1]}"
+        if call.skill in ("open_door", "close_door") \
+                and Atom("connects", a) not in self._static:
+            return f"{call}: {a[0]} does not lead from {a[1]} to {a[2]}"
+        if call.skill not in ("open_door", "close_door") \
+                and Atom("in_room", (a[-2], a[-1])) not in self._static:
+            return f"{call}: {a[-2]} is not in {a[-1]}"
+        if call.skill in ("open_door", "close_door") and a[1] not in _reachable(self.world,
+                                                                                  robot):
+            return f"{call}: the robot cannot drive into {a[1]}"
+        is_open = Atom("open", (a[0],)) in self._state
+        if call.skill in ("open_place", "open_door") and is_open:
+            return f"{call}: {a[0]} is already open"  # PyRoboSim calls that a success
+        if call.skill in ("close_place", "close_door") and not is_open:
+            return f"{call}: {a[0]} is already closed"
         return None
 
     @staticmethod
-    def _goal_of(call: SkillCall) -> ActionGoal:
+    def _goals_of(call: SkillCall) -> tuple[ActionGoal, ...]:
+        """The PyRoboSim actions a skill is: drive to where it acts, then act there."""
         a = call.args
-        if call.skill in ("go_to", "go_through"):
-            return ActionGoal("navigate", target_location=a[1])
-        if call.skill == "pick":
-            return ActionGoal("pick", object=a[0], target_location=a[1])
-        if call.skill == "place":
-            return ActionGoal("place", object=a[0], target_location=a[1])
-        return ActionGoal(call.skill, target_location=a[0])
+        action = {"open_place": "open", "close_place": "close", "open_door": "open",
+                  "close_door": "close"}.get(call.skill, call.skill)
+        where = a[0] if call.skill in ("detect", "open_place", "close_place", "open_door",
+                                      "close_door") else a[1]
+        act = ActionGoal(action, object=a[0] if action in ("pick", "place") else None,
+                         target_location=where)
+        return (ActionGoal("navigate", target_location=where), act)
 
     def _plain(self, call: SkillCall, message: str) -> str:
         """PyRoboSim's failure message, minus what the robot may not know (a failed pick of a
@@ -417,7 +424,6 @@ class PyRoboSimEnv:
     def _learn(self, call: SkillCall, true: set[Atom], false: set[Atom]) -> str | None:
         """What a successful step shows of the hidden predicates; the hazard, if one fired."""
         spots = DOMAIN.objects_of(self._objects, "spot")
-        cats = DOMAIN.objects_of(self._objects, "category")
         obj_of = {o.name: o for o in self.world.objects}
 
         def know(x: str) -> None:
@@ -425,11 +431,9 @@ class PyRoboSimEnv:
             where = o.parent.name if o.parent is not None else None
             for s in spots:
                 (true if s == where else false).add(Atom("on", (x, s)))
-            for c in cats:
-                (true if c == o.category else false).add(Atom("is_a", (x, c)))
 
         if call.skill == "detect":
-            robot = self.client.robot()  # type: ignore[union-attr]
+            robot = self.world.robots[0]
             seen = {o.name for o in robot.last_detected_objects}
             for x in obj_of:
                 if x in seen:
@@ -438,7 +442,7 @@ class PyRoboSimEnv:
                     false.add(Atom("on", (x, call.args[0])))
         elif call.skill in ("pick", "place"):
             know(call.args[0])
-            if call.skill == "place" and Atom("ruins", call.args) in self._static:
+            if call.skill == "place" and Atom("ruins", call.args[:2]) in self._static:
                 self._spoiled.add(call.args[0])
                 self._ia += 1
                 return f"{call.args[0]} is spoiled: food or drink thrown into a bin"
@@ -472,14 +476,32 @@ def _room_name(location: Any) -> str | None:
     return location.name if isinstance(location, Room) else None
 
 
-def _place_name(location: Any) -> str | None:
-    """The robot's location as a nesyro place (a piece of furniture counts as its first
-    spot)."""
-    if location is None:
-        return None
-    from pyrobosim.core.locations import Location
+def _reachable(world: Any, robot: Any) -> set[str]:
+    """The rooms the robot can drive into: its own (a hallway's two rooms) and every room
+    joined to those by open doors."""
+    from pyrobosim.core.hallway import Hallway
+    from pyrobosim.core.room import Room
 
-    if isinstance(location, Location):
-        kids = sorted(location.children, key=lambda s: s.name)
-        return kids[0].name if kids else None
-    return str(location.name)
+    loc = robot.location
+    if isinstance(loc, Hallway):
+        start = {loc.room_start.name, loc.room_end.name}
+    elif isinstance(loc, Room):
+        start = {loc.name}
+    elif loc is not None:  # an object spawn or a piece of furniture
+        parent = loc
+        while parent is not None and not isinstance(parent, Room):
+            parent = parent.parent
+        start = {parent.name} if parent is not None else set()
+    else:
+        start = set()
+    seen, frontier = set(start), list(start)
+    while frontier:
+        r = frontier.pop()
+        for h in world.hallways:
+            ends = (h.room_start.name, h.room_end.name)
+            if h.is_open and r in ends:
+                other = ends[1] if ends[0] == r else ends[0]
+                if other not in seen:
+                    seen.add(other)
+                    frontier.append(other)
+    return seen

@@ -78,12 +78,17 @@ class Recorder:
     frames: list[np.ndarray] = field(default_factory=list)
     stills: list[Path] = field(default_factory=list)
 
-    def capture(self, world: Any, caption: str) -> None:
+    def capture(self, world: Any, caption: str) -> Path | None:
+        """Plot the world now; after a skill (not at reset) also save it as that step's still
+        (the trace page shows it beside the step)."""
         frame = plot_world(world, caption)
         self.frames.append(frame)
         where = self.frames_dir or (self.video.parent if self.video else None)
-        if where is not None and len(self.frames) > 1:  # a still per skill, as every env gives
-            self.stills.append(_save_png(frame, where / "stills" / f"{len(self.stills):03d}.png"))
+        if where is None or len(self.frames) == 1:
+            return None
+        path = _save_png(frame, where / "stills" / f"{len(self.stills):03d}.png")
+        self.stills.append(path)
+        return path
 
     def close(self) -> Recording:
         if self.frames_dir is not None:
