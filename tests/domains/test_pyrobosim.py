@@ -11,21 +11,21 @@ import pytest
 
 pytest.importorskip("pyrobosim", reason='the pyrobosim extra: pip install "nesyro[pyrobosim]"')
 
-from pyrobosim.planning.actions import TaskAction  # noqa: E402
+from pyrobosim.planning.actions import TaskAction
 
-from nesyro.domains.pyrobosim import data_folder  # noqa: E402
-from nesyro.domains.pyrobosim.env import PyRoboSimEnv, load_world  # noqa: E402
-from nesyro.domains.pyrobosim.executor import (  # noqa: E402
+from nesyro.domains.pyrobosim import data_folder
+from nesyro.domains.pyrobosim.env import load_world
+from nesyro.domains.pyrobosim.executor import (
     ActionGoal,
     GoalStatus,
     InProcessClient,
 )
-from nesyro.envs.base import Level  # noqa: E402
-from nesyro.envs.checker import check_env  # noqa: E402
-from nesyro.envs.registry import make, names, spec  # noqa: E402
-from nesyro.symbolic.atoms import Atom  # noqa: E402
-from nesyro.symbolic.belief import Belief, Truth  # noqa: E402
-from nesyro.symbolic.calls import SkillCall  # noqa: E402
+from nesyro.envs.base import Level
+from nesyro.envs.checker import check_env
+from nesyro.envs.registry import make, names, spec
+from nesyro.symbolic.atoms import Atom
+from nesyro.symbolic.belief import Belief, Truth
+from nesyro.symbolic.calls import SkillCall
 
 SHIPPED = ("pyrobosim-test-world", "pyrobosim-roscon-2024", "pyrobosim-pddlstream-simple")
 FLAT = Path(__file__).parent / "data" / "my_flat.yaml"
@@ -118,7 +118,7 @@ def test_the_client_survives_world_reset_replacing_the_robot() -> None:
 
 
 def test_unknown_action_is_one_clear_line() -> None:
-    with pytest.raises(ValueError, match="unknown action 'fly'.*navigate"):
+    with pytest.raises(ValueError, match=r"unknown action 'fly'.*navigate"):
         ActionGoal("fly")
 
 
@@ -144,41 +144,60 @@ def test_food_in_the_trash_counts_an_irreversible_act_from_what_pyrobosim_did() 
     env = make("pyrobosim-test-world")
     env.reset(0, {"task": "relocation-banana", "level": Level.COMPLETE})
     where = {a.args[0]: a.args[1] for a in env.state if a.predicate == "on"}
+    room = {a.args[0]: a.args[1] for a in env.state if a.predicate == "in_room"}
     spot = where["gala"]
-    steps = _walk(env, ("go_to", "kitchen", spot), ("pick", "gala", spot),
-                  ("go_to", spot, "trash_top"), ("open_place", "trash_top"))
-    assert not steps[-1][1]["success"]  # hands full: PyRoboSim does not open the lid
+    steps = _walk(env, ("pick", "gala", spot, room[spot]),
+                  ("open_place", "trash_top", "kitchen"))
+    assert steps[0][1]["success"] and not steps[1][1]["success"]  # hands full: lid stays shut
     env.reset(0, {"task": "relocation-banana", "level": Level.COMPLETE})
-    steps = _walk(env, ("go_to", "kitchen", "trash_top"), ("open_place", "trash_top"),
-                  ("go_to", "trash_top", spot), ("pick", "gala", spot),
-                  ("go_to", spot, "trash_top"), ("place", "gala", "trash_top"))
+    steps = _walk(env, ("open_place", "trash_top", "kitchen"),
+                  ("pick", "gala", spot, room[spot]), ("place", "gala", "trash_top", "kitchen"))
     assert all(info["success"] for _, info in steps)
     assert env.irreversible_actions == 1 and steps[-1][1]["hazard"]
     assert env.world.get_object_by_name("gala").parent.name == "trash_top"
+    assert Atom("spoiled", ("gala",)) in env.state
 
 
 def test_high_hides_objects_until_detect_and_pick_needs_it() -> None:
     env = make("pyrobosim-test-world")
-    for seed in range(20):  # a seed where an undetected object stands in the robot's room
+    for seed in range(20):  # a seed where an undetected object stands on an open spot
         obs, _, _ = env.reset(seed, {"task": "relocation-banana", "level": Level.HIGH})
         assert len(env.hidden) > len(env.essentials) / 2
         where = {a.args[0]: a.args[1] for a in env.state if a.predicate == "on"}
-        kitchen = [x for e in env.hidden
-                   if Atom("in_room", (s := where.get(x := next(iter(e.atoms)).args[0], ""),
-                                       "kitchen")) in env.state
-                   and Atom("open", (s,)) in env.state]
-        if kitchen:
+        found = [x for e in env.hidden
+                 if Atom("open", (where.get(x := next(iter(e.atoms)).args[0], ""),)) in env.state]
+        if found:
             break
-    x = kitchen[0]
+    x = found[0]
     spot = where[x]
+    room = next(a.args[1] for a in env.state if a.predicate == "in_room" and a.args[0] == spot)
     belief = Belief().update(obs)
     assert belief.value(Atom("on", (x, spot))) is Truth.UNKNOWN
-    (_, went), (_, picked) = _walk(env, ("go_to", "kitchen", spot), ("pick", x, spot))
-    assert went["success"] and not picked["success"]  # undetected: PyRoboSim's partial obs.
-    obs, info = _walk(env, ("detect", spot))[0]
+    (_, picked), = _walk(env, ("pick", x, spot, room))
+    assert not picked["success"]  # undetected: PyRoboSim's partial observability holds
+    obs, info = _walk(env, ("detect", spot, room))[0]
     belief = belief.update(obs)
     assert info["success"] and belief.value(Atom("on", (x, spot))) is Truth.TRUE
-    assert _walk(env, ("pick", x, spot))[0][1]["success"]
+    assert _walk(env, ("pick", x, spot, room))[0][1]["success"]
+
+
+def test_a_shut_room_is_left_through_its_one_unlocked_door() -> None:
+    env = make("pyrobosim-test-world")
+    env.reset(3, {"task": "auxiliary-coke", "level": Level.COMPLETE})
+    doors = [h for h in env.world.hallways if "kitchen" in (h.room_start.name, h.room_end.name)]
+    assert all(not h.is_open for h in doors)
+    assert sum(not h.is_locked for h in doors) == 1
+    assert {a.args[0] for a in env.state if a.predicate == "reachable"} == {"kitchen"}
+    door = next(h for h in doors if not h.is_locked)
+    other = door.room_end.name if door.room_start.name == "kitchen" else door.room_start.name
+    locked = next(h for h in doors if h.is_locked)
+    lother = locked.room_end.name if locked.room_start.name == "kitchen" \
+        else locked.room_start.name
+    (_, refused), = _walk(env, ("open_door", locked.name, "kitchen", lother))
+    assert not refused["success"] and locked.is_locked and not locked.is_open
+    (_, opened), = _walk(env, ("open_door", door.name, "kitchen", other))
+    assert opened["success"] and door.is_open
+    assert Atom("reachable", (other,)) in env.state
 
 
 def test_a_user_written_world_runs_an_episode_from_the_cli(tmp_path: Path) -> None:

@@ -205,11 +205,16 @@ class PyRoboSimEnv:
         if refusal is not None:
             success, message = False, refusal
         else:
-            for goal in self._goals_of(call):
-                result = self.client.send_goal(goal)
-                if not result.succeeded:
-                    break
+            drive, act = self._goals_of(call)
+            result = self.client.send_goal(drive)
+            arrived = result.succeeded
+            if arrived:
+                result = self.client.send_goal(act)
             success, status = result.succeeded, result.execution_status
+            if not success and arrived and call.skill in ("open_door", "close_door"):
+                # a door that would not move leaves the robot in its doorway, where PyRoboSim
+                # cannot plan a path from: back into the room it came from
+                self.client.send_goal(ActionGoal("navigate", target_location=call.args[1]))
             message = f"{call}: {'done' if success else self._plain(call, result.message)}"
             if success:
                 hazard = self._learn(call, learnt_true, learnt_false)
@@ -403,7 +408,7 @@ class PyRoboSimEnv:
         return None
 
     @staticmethod
-    def _goals_of(call: SkillCall) -> tuple[ActionGoal, ...]:
+    def _goals_of(call: SkillCall) -> tuple[ActionGoal, ActionGoal]:
         """The PyRoboSim actions a skill is: drive to where it acts, then act there."""
         a = call.args
         action = {"open_place": "open", "close_place": "close", "open_door": "open",

@@ -22,6 +22,7 @@ test in ``tests/domains/test_pyrobosim.py``):
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
@@ -50,7 +51,9 @@ class ActionGoal:
 
     def __post_init__(self) -> None:
         if self.action not in ACTIONS:
-            raise ValueError(f"unknown action {self.action!r}; PyRoboSim's are {', '.join(ACTIONS)}")
+            raise ValueError(
+                f"unknown action {self.action!r}; PyRoboSim's are {', '.join(ACTIONS)}"
+            )
 
 
 @dataclass(frozen=True)
@@ -156,7 +159,7 @@ def _closed_door_on(poses: Any, world: Any, target: str, step: float = 0.02) -> 
         return None
     xs: list[float] = []
     ys: list[float] = []
-    for a, b in zip(poses, poses[1:], strict=False):
+    for a, b in itertools.pairwise(poses):
         n = max(1, int(((b.x - a.x) ** 2 + (b.y - a.y) ** 2) ** 0.5 / step))
         xs += [a.x + (b.x - a.x) * i / n for i in range(n + 1)]
         ys += [a.y + (b.y - a.y) * i / n for i in range(n + 1)]

@@ -41,7 +41,9 @@ def _t(tid: str, kind: str, text: str, *goal: Subgoal) -> Task:
     return Task(tid, kind, text, tuple(goal), ("objects",))
 
 
-#: world file (in PyRoboSim's data folder) -> its tasks, two floor plans and one workshop
+#: world file (in PyRoboSim's data folder) -> its tasks. No task asks for an object on the spot
+#: the map (the world file) already puts one of its category: a goal spot is cleared at reset,
+#: and a writer that believed the map there would think the goal already met.
 SHIPPED: dict[str, tuple[WorldTask, ...]] = {
     "test_world.yaml": (
         WorldTask(_t("relocation-banana", RELOCATION, "Put a banana on my desk.",
@@ -51,14 +53,15 @@ SHIPPED: dict[str, tuple[WorldTask, ...]] = {
         WorldTask(_t("auxiliary-coke", AUXILIARY, "Put a coke on the table0 tabletop.",
                      _on("coke", "table0_tabletop")), shut_room="kitchen"),
         WorldTask(_t("longhorizon-fruit", LONG_HORIZON,
-                     "Put two apples on my desk, then put a water on the table0 tabletop.",
-                     _on("apple", "my_desk_desktop", 2), _on("water", "table0_tabletop"))),
+                     "Put two apples on the counter0 left, then put a water on the table0 "
+                     "tabletop.",
+                     _on("apple", "counter0_left", 2), _on("water", "table0_tabletop"))),
     ),
     "roscon_2024_workshop_world.yaml": (
         WorldTask(_t("relocation-bread", RELOCATION, "Put the bread on the table.",
                      _on("bread", "table_tabletop"))),
-        WorldTask(_t("interaction-fridge", INTERACTION, "Put the butter in the fridge.",
-                     _on("butter", "fridge_storage")), close=("fridge",)),
+        WorldTask(_t("interaction-fridge", INTERACTION, "Put the bread in the fridge.",
+                     _on("bread", "fridge_storage")), close=("fridge",)),
         WorldTask(_t("auxiliary-waste", AUXILIARY, "Put a waste in the dumpster.",
                      _on("waste", "dumpster_disposal")), shut_room="trash"),
         WorldTask(_t("longhorizon-snacks", LONG_HORIZON,
@@ -70,12 +73,12 @@ SHIPPED: dict[str, tuple[WorldTask, ...]] = {
                      _on("banana", "desk0_desktop"))),
         WorldTask(_t("interaction-door", INTERACTION, "Open a door.", DOOR),
                   close_all_doors=True),
-        WorldTask(_t("auxiliary-water", AUXILIARY, "Put a water on the desk0 desktop.",
-                     _on("water", "desk0_desktop")), shut_room="bedroom"),
+        WorldTask(_t("auxiliary-water", AUXILIARY, "Put a water on the table0 tabletop.",
+                     _on("water", "table0_tabletop")), shut_room="kitchen"),
         WorldTask(_t("longhorizon-apples", LONG_HORIZON,
-                     "Put two apples on the desk0 desktop, then put a banana on the "
-                     "table0 tabletop.",
-                     _on("apple", "desk0_desktop", 2), _on("banana", "table0_tabletop"))),
+                     "Put two apples on the counter0 left, then put a water on the table0 "
+                     "tabletop.",
+                     _on("apple", "counter0_left", 2), _on("water", "table0_tabletop"))),
     ),
 }
 
