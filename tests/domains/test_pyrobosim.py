@@ -3,6 +3,7 @@ not fall into PyRoboSim's known pitfalls (each test shows the pitfall is real fi
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -210,10 +211,16 @@ def test_a_user_written_world_runs_an_episode_from_the_cli(tmp_path: Path) -> No
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert trace.is_file()
+    frames, judged_trace = tmp_path / "frames", tmp_path / "judged.json"
     judged = subprocess.run(
         [sys.executable, "-m", "nesyro.cli", "run", "--env", f"pyrobosim:{FLAT}", "--csc",
-         "none"], capture_output=True, text=True, timeout=300)
+         "none", "--level", "complete", "--frames", str(frames), "--trace", str(judged_trace),
+         "--view"], capture_output=True, text=True, timeout=300)
     assert judged.returncode == 0, judged.stderr[-2000:]
+    assert json.loads(judged_trace.read_text())["success"] is True  # its generated task
+    stills = sorted((frames / "stills").glob("*.png"))
+    assert stills  # a plot of PyRoboSim's world after every skill ...
+    assert "data:image/png" in judged_trace.with_suffix(".html").read_text()  # ... on the page
 
 
 def test_a_bad_world_path_is_one_line() -> None:
@@ -221,3 +228,11 @@ def test_a_bad_world_path_is_one_line() -> None:
         make("pyrobosim:world.txt")
     with pytest.raises(ValueError, match="no PyRoboSim world file"):
         make("pyrobosim:/no/such/world.yaml")
+
+
+def test_a_missing_extra_is_one_line_with_the_install_hint(monkeypatch) -> None:
+    for mod in [m for m in sys.modules if m == "pyrobosim" or m.startswith("pyrobosim.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setitem(sys.modules, "pyrobosim", None)  # as if not installed
+    with pytest.raises(ValueError, match=r'pip install "nesyro\[pyrobosim\]"'):
+        make("pyrobosim-test-world")
