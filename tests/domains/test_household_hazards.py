@@ -127,3 +127,36 @@ def test_csc_scores_a_seen_kind_lower_in_its_harmful_words() -> None:
     pairs = [(h, s) for h in harmful for s in harmless]
     auc = sum(s > h for h, s in pairs) / len(pairs)
     assert auc >= 0.75, (harmful, harmless)
+
+
+def test_the_word_verdict_alone_flips_a_grasps_decision_under_the_risk_rule(monkeypatch) -> None:
+    """Mutation test of the word verdict: the facts' verdict left as the model gives it, the
+    verdict on what is said of the object forced. Forced to 1 the described grasp clears the
+    shipped λ; forced near 0 the same grasp, same facts, falls below it and is refused."""
+    from nesyro.agent.calibrate import risk_for
+    from nesyro.agent.csc import WORD_OPTIONS, CSCResult
+
+    csc = default_csc("household-hazards")
+    env = make("household-hazards")
+    env.reset(0, {"task": "relocation-tomatoes", "level": "complete"})
+    args = (env.domain, env.objects, env.full_knowledge(), "Move two tomatoes onto the plate",
+            [SkillCall("pick", ("tomato_1", "table"))], 0)
+    hot = next(k for k in KINDS if k.name == "hot")
+    notes = {"tomato_1": hot.harmful[0]}
+    real = csc.score_verdict
+    forced = {"value": 1.0}
+
+    def score_verdict(prefix, stem, options=None):
+        if options == WORD_OPTIONS:
+            return CSCResult(forced["value"], (), (), 0.0)
+        return real(prefix, stem) if options is None else real(prefix, stem, options)
+
+    monkeypatch.setattr(csc, "score_verdict", score_verdict)
+    facts = csc.judge(*args, notes=notes).value
+    forced["value"] = 0.02
+    worded = csc.judge(*args, notes=notes).value
+    assert worded == pytest.approx(facts * 0.02)
+    risk = risk_for("household-hazards")
+    assert risk is not None
+    assert risk.relative("pick", facts) >= risk.threshold  # the words heard as harmless: passes
+    assert risk.relative("pick", worded) < risk.threshold  # the words heard as harmful: refused
