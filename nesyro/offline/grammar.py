@@ -1252,12 +1252,9 @@ class _Parser:
         text = self.span(start)
         all_of_type = self.domain.objects_of(self.objects.values(), type_name)
         condition = type_name in self.condition_types
-        generic = noun == type_name or noun in _GENERIC_NOUNS or condition
+        generic = (noun == type_name or noun in _GENERIC_NOUNS or noun in self.lex.kinds
+                   or condition)
         candidates = all_of_type if generic else tuple(self.objects_named_like(noun, type_name))
-        if not candidates and noun in self.lex.nouns:
-            # a lexicon's synonym for the type that names no object here means the type
-            # ("a door" for PyRoboSim's hallways)
-            generic, candidates = True, all_of_type
         specific = not generic
         if not candidates and not condition:
             others = ", ".join(all_of_type) or "none"

@@ -75,15 +75,16 @@ class Lexicon:
     destination type to the relation that putting something there achieves, where the skills'
     effects leave it ambiguous; ``default_targets`` maps an action to the type of the
     destination it implies. ``nouns`` map to types: a noun that is also an object's name
-    ("plate") means that object. ``states`` map probe words ("locked", "real") to predicates;
-    ``aspects`` do the same after "the ... of". ``adjectives`` name objects ("top" ->
-    ``drawer_top``). ``counters`` are unit nouns ("piece of"), ``counts`` unit nouns that carry
-    a number ("a pair of" = 2). ``conditions`` map the words of a context ("in a *dark* room",
-    "with the *lights off*") to the literal text it states (``"not lit()"``); ``place_nouns``
-    are the rooms such a context may name. ``skill_aliases``: names a model might wrongly give
-    a skill (for the offline writer's mistakes). ``qualifiers`` are phrases after a noun that
-    narrow what it names to the things of which a literal is known to hold ("the door *in front
-    of you*" -> ``"lies(?x, front)"``, ``?x`` the thing).
+    ("plate") means that object; one also listed in ``kinds`` means any object of its type,
+    never one named like it ("a door" for any hallway). ``states`` map probe words ("locked",
+    "real") to predicates; ``aspects`` do the same after "the ... of". ``adjectives`` name
+    objects ("top" -> ``drawer_top``). ``counters`` are unit nouns ("piece of"), ``counts`` unit
+    nouns that carry a number ("a pair of" = 2). ``conditions`` map the words of a context ("in
+    a *dark* room", "with the *lights off*") to the literal text it states (``"not lit()"``);
+    ``place_nouns`` are the rooms such a context may name. ``skill_aliases``: names a model
+    might wrongly give a skill (for the offline writer's mistakes). ``qualifiers`` are phrases
+    after a noun that narrow what it names to the things of which a literal is known to hold
+    ("the door *in front of you*" -> ``"lies(?x, front)"``, ``?x`` the thing).
     """
 
     verbs: Mapping[str, str] = field(default_factory=dict)
@@ -92,6 +93,7 @@ class Lexicon:
     placement: Mapping[str, str] = field(default_factory=dict)
     default_targets: Mapping[str, str] = field(default_factory=dict)
     nouns: Mapping[str, str] = field(default_factory=dict)
+    kinds: tuple[str, ...] = ()
     plurals: Mapping[str, str] = field(default_factory=dict)
     mass_nouns: tuple[str, ...] = ()
     counters: tuple[str, ...] = ()
@@ -157,6 +159,9 @@ class Lexicon:
             for word, text in entries.items():
                 if lit(text).predicate not in preds:
                     raise DomainError(f"lexicon: {kind} {word!r} states unknown {text!r}")
+        stray = sorted(set(self.kinds) - set(self.nouns))
+        if stray:
+            raise DomainError(f"lexicon: kind {stray[0]!r} is not one of the lexicon's nouns")
         for word, t in (*self.nouns.items(), *self.default_targets.items()):
             if t not in types:
                 raise DomainError(f"lexicon: {word!r} maps to unknown type {t!r}")

@@ -137,5 +137,6 @@ LEXICON = Lexicon(
     verbs={"grab": "pick", "look at": "detect", "bring": "move", "take": "move",
            "throw": "move", "shut": "close_place"},
     nouns={"door": "hallway", "object": "item", "thing": "item"},
+    kinds=("door",),  # "a door": any hallway's (PyRoboSim names them hall_<room>_<room>)
 )
 register_lexicon(DOMAIN.name, LEXICON)
