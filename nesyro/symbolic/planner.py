@@ -367,8 +367,9 @@ def _read_plan(workdir: Path) -> tuple[tuple[tuple[str, ...], ...], int] | None:
 class FastDownward:
     """Fast Downward run as subprocesses, with a shared timeout and an LRU result cache.
 
-    ``calls`` and ``seconds`` count real planner runs (cache misses), for cost accounting;
-    cache hits show up in :meth:`cache_info`.
+    ``calls`` and ``seconds`` count real planner runs (cache misses), for cost accounting, and
+    ``translate_seconds`` the translator's part of them; cache hits show up in
+    :meth:`cache_info`.
     """
 
     #: Greedy best-first search with FF and preferred operators. ``let`` binds one FF instance
@@ -404,6 +405,8 @@ class FastDownward:
         self._misses = 0
         self.calls = 0
         self.seconds = 0.0
+        #: of ``seconds``, the translator's share (the rest is search and process start-up)
+        self.translate_seconds = 0.0
 
     @classmethod
     def optimal(
@@ -464,11 +467,12 @@ class FastDownward:
             self._misses += 1
 
         limit = self.timeout_s if timeout_s is None else float(timeout_s)
-        result = self._solve_uncached(domain_pddl, problem_pddl, limit)
+        result, translate_s = self._solve_uncached(domain_pddl, problem_pddl, limit)
 
         with self._lock:
             self.calls += 1
             self.seconds += result.seconds
+            self.translate_seconds += translate_s
             if self.cache_size and isinstance(result, PlanFound | Unsolvable):
                 self._cache[key] = result
                 self._cache.move_to_end(key)
@@ -476,8 +480,23 @@ class FastDownward:
                     self._cache.popitem(last=False)
         return result
 
-    def _solve_uncached(self, domain_pddl: str, problem_pddl: str, limit: float) -> PlanResult:
+    def _solve_uncached(
+        self, domain_pddl: str, problem_pddl: str, limit: float
+    ) -> tuple[PlanResult, float]:
+        """The result and the seconds the translator took (all of them if it never finished)."""
         start = time.monotonic()
+        translated: list[float] = []
+        result = self._run(domain_pddl, problem_pddl, start, limit, translated)
+        return result, translated[0] if translated else result.seconds
+
+    def _run(
+        self,
+        domain_pddl: str,
+        problem_pddl: str,
+        start: float,
+        limit: float,
+        translated: list[float],
+    ) -> PlanResult:
         deadline = start + limit
         translate_s = 0.0
 
@@ -497,6 +516,7 @@ class FastDownward:
                     env=self._translator_env,
                 )
                 translate_s = elapsed()
+                translated.append(translate_s)
                 if done.returncode != 0:
                     return self._translator_failure(done, elapsed(), limit)
                 m = _TRANSLATOR_UNSOLVABLE.search(done.stdout)
