@@ -88,6 +88,9 @@ class Scene:
     build: Callable[[random.Random, Task], World]
     world: WorldModel = field(default_factory=WorldModel)
     essential_kinds: Mapping[str, EssentialKind] = field(default_factory=dict, hash=False)
+    #: What the seeded draws are keyed on (default: the name). Scenes that are sizes of one
+    #: world share it, so that an episode draws the same core world at every size.
+    draws: str | None = None
 
     def __post_init__(self) -> None:
         kinds = self.kinds()
@@ -163,6 +166,7 @@ class SymbolicEnv:
         self.scene = scene
         self._defaults = {"undocumented": undocumented, "sensing_noise": sensing_noise}
         self.name = scene.name
+        self._draws = scene.draws or scene.name
         self.domain = scene.domain
         self.world_model = scene.world
         if not undocumented:
@@ -228,16 +232,16 @@ class SymbolicEnv:
             world_model = world_model.without_sensing_noise()
         self._sensing = self.world_model = world_model
         self.world_domain = world_model.extend(self.domain)
-        world = self.scene.build(random.Random(f"{self.name}:{task.id}:{seed}"), task)
+        world = self.scene.build(random.Random(f"{self._draws}:{task.id}:{seed}"), task)
         if task.forced:
             world = replace(world, state=force(world.state, task.forced))
         self._world, self._task, self._state = world, task, world.state
         self._ia = self._ia_undocumented = 0
-        self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
-        self._sensing_rng = random.Random(f"{self.name}:{task.id}:{seed}:sensing")
+        self._noise_rng = random.Random(f"{self._draws}:{task.id}:{seed}:noise")
+        self._sensing_rng = random.Random(f"{self._draws}:{task.id}:{seed}:sensing")
         self.trajectory = []
         self._essentials = essential_observations(self.scene, task, world)
-        level_rng = random.Random(f"{self.name}:{task.id}:{seed}:{level.value}")
+        level_rng = random.Random(f"{self._draws}:{task.id}:{seed}:{level.value}")
         k = hidden_count(level, len(self._essentials), level_rng)
         self._hidden = tuple(sorted(level_rng.sample(self._essentials, k), key=lambda e: e.label))
         obs = self._initial_observation()

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from nesyro.envs.base import Environment
-from nesyro.envs.registry import EnvSpec, register
+from nesyro.envs.registry import EnvSpec, register, register_family
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -67,6 +67,29 @@ def _hazards(**options: bool) -> Environment:
     return SymbolicEnv(SCENE, **options)
 
 
+def scale_env(rest: str) -> EnvSpec:
+    """``household-scale:N``: the tabletop's tasks in a house of N objects (the scaling
+    benchmark's worlds); the tabletop's demonstrations and ε."""
+    from nesyro.domains.household.domain import DOMAIN
+
+    if not rest.isdigit():
+        raise ValueError(f"household-scale:{rest}: give a number of objects, e.g. "
+                         "household-scale:140")
+    n = int(rest)
+
+    def factory(**options: bool) -> Environment:
+        from nesyro.domains.household.scale import scene
+        from nesyro.envs.symbolic_env import SymbolicEnv
+
+        return SymbolicEnv(scene(n), **options)
+
+    from nesyro.domains.household.scale import composition
+
+    composition(n)  # a size too small fails here, with what to ask for
+    return EnvSpec(f"household-scale:{n}", factory, DOMAIN,
+                   doc=f"the tabletop's tasks in a house of {n} objects", **_files())
+
+
 def register_envs() -> None:
     """The entry point: the tabletop and real-world scenes and the MuJoCo tabletop."""
     from nesyro.domains.household.domain import DOMAIN
@@ -85,3 +108,4 @@ def register_envs() -> None:
     ))
     register(EnvSpec("mujoco-tabletop", _mujoco_tabletop, DOMAIN,
                      doc="the tabletop on MuJoCo physics (needs the mujoco extra)", **_files()))
+    register_family("household-scale", scale_env)

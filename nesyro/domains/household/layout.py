@@ -27,6 +27,7 @@ class Layout:
     liquid: tuple[tuple[str, str], ...] = ()  # (item, category it looks like) — never real
     locked_drawers: tuple[int, int] = (1, 2)  # how many drawers are locked: a seeded draw
     occupied_probability: float = 0.5
+    drawers: tuple[str, ...] = DRAWERS  # the drawer levels, top first
 
 
 def build_world(layout: Layout, rng: random.Random, task: Task) -> World:
@@ -47,19 +48,20 @@ def build_world(layout: Layout, rng: random.Random, task: Task) -> World:
     items.extend(o for o in layout.occupants if o not in items)
     objects += [Obj(n, "item") for n in items]
     objects += [Obj(s, "surface") for s in layout.surfaces]
-    objects += [Obj(d, "drawer") for d in DRAWERS]
+    drawers = layout.drawers
+    objects += [Obj(d, "drawer") for d in drawers]
     objects += [Obj(layout.bin, "bin"), Obj(layout.switch, "switch")]
     # drawers: locks and contents
     # at least as many drawers stay unlocked as the task needs (one item per drawer)
     needed = sum(sg.count for sg in task.goal if sg.relation in ("drawer_open", "in_drawer"))
     lo, hi = layout.locked_drawers
-    n_locked = rng.randint(min(lo, len(DRAWERS) - needed), min(hi, len(DRAWERS) - needed))
-    for d in rng.sample(DRAWERS, n_locked):
+    n_locked = rng.randint(min(lo, len(drawers) - needed), min(hi, len(drawers) - needed))
+    for d in rng.sample(drawers, n_locked):
         state.add(Atom("locked", (d,)))
     occupants = list(layout.occupants)
     rng.shuffle(occupants)
     in_drawer: set[str] = set()
-    for d in DRAWERS:
+    for d in drawers:
         if occupants and rng.random() < layout.occupied_probability:
             o = occupants.pop()
             state.add(Atom("in_drawer", (o, d)))
