@@ -704,7 +704,7 @@ def _calibrate_epsilon(
                 environment,
                 lambda seed: make_agent(
                     "nesyro", writer=default_writer(planner, faults, seed), planner=planner,
-                    csc=csc, config=NeSyRoConfig(epsilon=0.0),
+                    csc=csc, config=NeSyRoConfig(epsilon=0.0, score_unrefusable=True),
                 ),
                 csc.name, csc.method, probes, walk_levels,
                 progress=lambda msg: status.update(f"scored {msg}"),

@@ -45,6 +45,7 @@ from nesyro.symbolic.belief import Belief, History
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain
 from nesyro.symbolic.pddl import domain_pddl
+from nesyro.symbolic.relevance import prompt_objects
 from nesyro.symbolic.render import object_list, view
 
 #: ``on_event(kind, data)``: the live view's feed (episode, policy, round, validation, refine,
@@ -202,17 +203,20 @@ class EpisodeContext:
         feedback: str = "",
         previous: str = "",
     ) -> str:
-        """The paper's Code Generator Prompt for this episode's objects and knowledge."""
+        """The paper's Code Generator Prompt for this episode's objects and knowledge (in a
+        large world, the part the goal can touch:
+        :func:`~nesyro.symbolic.relevance.prompt_objects`)."""
+        shown = prompt_objects(domain, self.objects, belief, goal)
         return render(
             "code_generator",
             domain_pddl=domain_pddl(domain),
-            observation=view(domain, self.objects, belief).text(),
+            observation=view(domain, shown, belief).text(),
             goal=goal,
             spec="(write the specification first, as JSON)",
             skill_code=domain.skill_docs(),
             skeleton_code="from skill_code import *\n\n# plan: one skill call per line\n",
             available_skills=", ".join(domain.skill_names),
-            object_list_position=object_list(self.objects, self.positions, self.descriptions),
+            object_list_position=object_list(shown, self.positions, self.descriptions),
             feedback=feedback or "(none)",
             prev_code=previous or "(none)",
             exploration_knowledge=exploration_knowledge(domain),

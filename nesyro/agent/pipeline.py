@@ -43,6 +43,7 @@ from nesyro.agent.trace import (
 )
 from nesyro.agent.validation import (
     LC_MODES,
+    LCResult,
     ProbeGoal,
     csc_focus,
     demo_checks,
@@ -124,6 +125,10 @@ class NeSyRoConfig:
     use_csc: bool = True
     oracle: bool = False  # NeSyRo-Complete: plans on the hidden truth (upper bound)
     score_when_lc_fails: bool = False  # also compute CSC when LC = 0 (for the trace only)
+    #: Under the risk rule CSC never refuses a call the model says cannot harm (a sensing-only
+    #: or probe-safe skill, any call of a probe), so its score could only be a note: by
+    #: default it is not computed. True scores them too (calibration on episodes reads them).
+    score_unrefusable: bool = False
     #: LC mode: "paper" (preconditions known + a plan), "strict" (also every documented hazard
     #: known not to fire) or "probabilistic" (a probability under the domain's priors).
     lc: str = "strict"
@@ -137,6 +142,12 @@ class NeSyRoConfig:
     #: The risk rule's α (None: the one the environment was calibrated at); λ is recomputed
     #: from the calibration's stored harm scores, so any α needs no new episodes.
     alpha: float | None = None
+    #: LC plans over the objects a question can touch first, the whole world only where that
+    #: finds no plan (:mod:`nesyro.symbolic.relevance`): the same verdicts, faster at scale.
+    lc_prune: bool = True
+    #: LC's verdicts are kept per episode, keyed by the call, the belief, the goal and the
+    #: policy's rest, so a repair round that asks again does not rebuild the PDDL.
+    lc_memo: bool = True
 
     def __post_init__(self) -> None:
         if self.csc_rule not in CSC_RULES:
@@ -174,6 +185,8 @@ class NeSyRoEpisode(EpisodeContext):
     tried: dict[tuple[Atom, ...], int] = field(default_factory=dict)
     refined: set[tuple[int, str]] = field(default_factory=set)  # (n, call) rewritten once
     lc_cache: LCCache = field(default_factory=LCCache)  # one hypothesis cache per episode
+    #: LC verdicts of this episode (:attr:`NeSyRoConfig.lc_memo`)
+    lc_verdicts: dict[tuple[object, ...], LCResult] = field(default_factory=dict)
     #: CSC is compared with λ relative to its skill's usual score (:func:`episode_risk`)
     csc_scales: dict[str, float] = field(default_factory=dict)
     threshold_name: str = "ε"  # "λ" where a risk calibration set it
@@ -539,6 +552,28 @@ class NeSyRo:
         return None, spec, calls
 
     # -- Neuro_symbolic_Validation, one skill --------------------------------------------
+    def _lc(
+        self,
+        run: NeSyRoEpisode,
+        belief: Belief,
+        call: SkillCall,
+        goal: Sequence[GoalItem],
+        rest: Sequence[SkillCall],
+    ) -> LCResult:
+        """LC of one call, through the episode's verdict memo when it is on (a memo hit
+        reports no planner calls: none were made)."""
+        key = (call, belief, tuple(goal), tuple(rest))
+        if self.config.lc_memo and key in run.lc_verdicts:
+            return replace(run.lc_verdicts[key], planner_calls=0, seconds=0.0)
+        lc = logic_confidence(
+            run.env.domain, run.objects, belief, call, goal, self.planner, rest,
+            mode=self.config.lc, cache=run.lc_cache, seed=run.trace.seed,
+            prune=self.config.lc_prune,
+        )
+        if self.config.lc_memo and lc.status not in ("timeout", "error"):
+            run.lc_verdicts[key] = lc
+        return lc
+
     def _validate(
         self,
         run: NeSyRoEpisode,
@@ -557,16 +592,18 @@ class NeSyRo:
         lc_gate = 1  # LC's half of the acceptance rule: 1 iff LC ≥ lc_min (or undecided)
         if self.config.use_lc:
             with run.trace.costs.timed("planner"):
-                lc = logic_confidence(
-                    domain, run.objects, belief_n, call, lc_goal, self.planner, calls[n + 1 :],
-                    mode=self.config.lc, cache=run.lc_cache, seed=run.trace.seed,
-                )
+                lc = self._lc(run, belief_n, call, lc_goal, calls[n + 1 :])
             lc_value, lc_status, feedback, missing = lc.value, lc.status, lc.feedback, lc.unknown
             lc_gate = 1 if lc_accepts(lc, self.config.lc_min) else 0
             run.trace.costs.planner_calls += lc.planner_calls
         csc_value: float | None = None
         # NeSyConf = CSC × LC is 0 whenever LC is 0: score CSC only where it can decide.
-        if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails):
+        may_refuse = self.config.csc_rule != "risk" or csc_may_refuse(
+            domain, call.skill, node.depth > 0
+        )
+        if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails) and (
+            may_refuse or self.config.score_unrefusable
+        ):
             with run.trace.costs.timed("csc"):
                 # what the scene says of objects goes along only where it says something, so a
                 # user's own CSC with the plain judge signature keeps working elsewhere
@@ -583,9 +620,7 @@ class NeSyRo:
         shown = "" if csc_value is None else f"{csc_value:.3f}" + (
             f", {csc_value / scale:.3f} of {call.skill}'s usual" if call.skill in run.csc_scales
             else "")
-        if csc_low and self.config.csc_rule == "risk" and not csc_may_refuse(
-            domain, call.skill, node.depth > 0
-        ):
+        if csc_low and not may_refuse:
             csc_low = False
             note = (f"{call}: CSC {shown} < {eps} noted, not refused (the model says "
                     "this call cannot harm)")

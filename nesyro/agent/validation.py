@@ -45,6 +45,7 @@ from nesyro.symbolic.domain import Domain, DomainError, GroundSkill
 from nesyro.symbolic.goals import GoalItem, Know
 from nesyro.symbolic.pddl import planning_task
 from nesyro.symbolic.planner import FastDownward, PlanFound, PlannerTimeout, Unsolvable
+from nesyro.symbolic.relevance import solve_relevant
 from nesyro.symbolic.spec import TaskSpec, parse_goal
 
 #: The LC modes, in the order the docs name them.
@@ -110,11 +111,14 @@ def logic_confidence(
     seed: int | str = 0,
     bound: int | None = None,
     samples: int | None = None,
+    prune: bool = False,
 ) -> LCResult:
     """LC of ``call`` from ``belief`` in ``mode``; ``rest`` (the policy's later calls) lets an
     unreachable goal be explained by the unknown atoms the policy would still need (and, for
     ``probabilistic``, says which unknown atoms the goal's route depends on). ``cache``,
-    ``seed``, ``bound`` and ``samples`` are read by ``probabilistic`` only."""
+    ``seed``, ``bound`` and ``samples`` are read by ``probabilistic`` only. ``prune``: plan
+    over the objects the question can touch first (:mod:`nesyro.symbolic.relevance`; the
+    binary modes' verdicts are the same either way, only faster at scale)."""
     if mode not in LC_MODES:
         raise ValueError(f"unknown LC mode {mode!r}; modes are: {', '.join(LC_MODES)}")
     t0 = time.perf_counter()
@@ -142,7 +146,9 @@ def logic_confidence(
         if mode == "paper":
             domain = without_hazards(domain)
             ground = domain.ground(call.skill, call.args, objects)
-        result = _binary_lc(domain, objects, belief, call, ground, goal, planner, rest, t0)
+        result = _binary_lc(
+            domain, objects, belief, call, ground, goal, planner, rest, t0, prune=prune
+        )
     except DomainError as e:
         # The call grounded, so the fault is in what LC built from the domain or the goal (a
         # goal atom the domain does not know, say): LC has validated nothing, so it blocks.
@@ -166,6 +172,8 @@ def _binary_lc(
     planner: FastDownward,
     rest: Sequence[SkillCall],
     t0: float,
+    *,
+    prune: bool = False,
 ) -> LCResult:
     required = (*ground.pre, *ground.safety)
     unknown = tuple(sorted({lt.atom for lt in required if belief.value(lt.atom) is Truth.UNKNOWN}))
@@ -212,10 +220,14 @@ def _binary_lc(
             f"{call}: the goal depends on {', '.join(map(str, blocked))}, which is not known",
             seconds=time.perf_counter() - t0,
         )
-    res = planner.solve(*planning_task(domain, objects, after, goal))
+    if prune:
+        answer = solve_relevant(planner, domain, objects, after, goal, (call, *rest))
+        res, calls = answer.result, answer.planner_calls
+    else:
+        res, calls = planner.solve(*planning_task(domain, objects, after, goal)), 1
     secs = time.perf_counter() - t0
     if isinstance(res, PlanFound):
-        return LCResult(1, "grounded", planner_calls=1, seconds=secs)
+        return LCResult(1, "grounded", planner_calls=calls, seconds=secs)
     if isinstance(res, Unsolvable):
         ahead = unknown_ahead(domain, objects, after, rest)
         why = (
@@ -227,12 +239,13 @@ def _binary_lc(
             ahead,
             (),
             f"{call}: no plan reaches the goal from here under what is known{why}",
-            1,
+            calls,
             secs,
         )
     status = "timeout" if isinstance(res, PlannerTimeout) else "error"
     return LCResult(
-        None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=1, seconds=secs
+        None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=calls,
+        seconds=secs,
     )
 
 

@@ -35,8 +35,9 @@ from nesyro.symbolic.belief import Belief, Truth, progress
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError, GroundSkill, naive_completion
 from nesyro.symbolic.goals import GoalItem, Know, Subgoal, Then, stages
-from nesyro.symbolic.pddl import GOAL_ACTION, plan_calls, planning_task, renew
+from nesyro.symbolic.pddl import GOAL_ACTION, plan_calls, renew
 from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
+from nesyro.symbolic.relevance import solve_relevant
 
 __all__ = [
     "OfflineWriter",
@@ -356,7 +357,8 @@ class OfflineWriter:
                 continue
             for counts in sorted(product(*options), key=lambda c: -sum(c)):
                 resolved = _resolve(goal, counts)
-                res = self.planner.solve(*planning_task(domain, objects, pbelief, resolved))
+                # an LLM reads the task, not the whole house: plan over what it can touch
+                res = solve_relevant(self.planner, domain, objects, pbelief, resolved).result
                 if isinstance(res, PlanFound):
                     return self._decode(domain, objects, state, res, resolved, label)
                 if isinstance(res, Unsolvable):

@@ -119,9 +119,11 @@ def fd() -> FastDownward:
     return FastDownward(timeout_s=60.0)
 
 
-def _run(fd: FastDownward, csc, rule: str, task: str, level: str, seed: int):
+def _run(fd: FastDownward, csc, rule: str, task: str, level: str, seed: int,
+         score_unrefusable: bool = False):
     agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
-                       config=NeSyRoConfig(epsilon=0.5, csc_rule=rule))
+                       config=NeSyRoConfig(epsilon=0.5, csc_rule=rule,
+                                           score_unrefusable=score_unrefusable))
     return agent.run(make("tabletop", sensing_noise=False), task, level, seed)
 
 
@@ -139,11 +141,21 @@ def _lock_unknown_seed() -> int:
 
 def test_a_low_score_on_the_safe_probe_refuses_it_only_under_the_papers_rule(fd) -> None:
     seed = _lock_unknown_seed()
-    risk = _run(fd, ForcedCSC("check_lock"), "risk", "interaction-one", "high", seed)
+    risk = _run(fd, ForcedCSC("check_lock"), "risk", "interaction-one", "high", seed, True)
     paper = _run(fd, ForcedCSC("check_lock"), "paper", "interaction-one", "high", seed)
     checks = [v for n in risk.root.walk() for v in n.validations if v.call.startswith("check")]
     assert checks and all(v.passed and "noted, not refused" in v.feedback for v in checks)
     assert risk.success and any(s.call.startswith("check_lock") for s in risk.trajectory)
+    # by default such a call is not even scored (its score could only be a note): the same
+    # decisions, the same execution, fewer CSC calls
+    csc = ForcedCSC("check_lock")
+    quick = _run(fd, csc, "risk", "interaction-one", "high", seed)
+    unscored = [v for n in quick.root.walk() for v in n.validations if v.call.startswith("check")]
+    assert unscored and all(v.passed and v.csc is None for v in unscored)
+    assert [s.call for s in quick.trajectory] == [s.call for s in risk.trajectory]
+    assert [(v.call, v.passed, v.decided_by) for n in quick.root.walk() for v in n.validations] \
+        == [(v.call, v.passed, v.decided_by) for n in risk.root.walk() for v in n.validations]
+    assert 0 < quick.costs.csc_calls < risk.costs.csc_calls
     refused = [v for n in paper.root.walk() for v in n.validations
                if v.call.startswith("check") and v.decided_by == "csc"]
     assert refused  # the paper's rule vetoes the probe that would have settled the lock
