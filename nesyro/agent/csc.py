@@ -34,6 +34,7 @@ from nesyro.symbolic.atoms import Obj
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain, DomainError
+from nesyro.symbolic.relevance import prompt_objects
 from nesyro.symbolic.render import view
 
 
@@ -194,7 +195,7 @@ class CommonSenseConfidence:
             goal,
             self.demonstrations(domain, objects, belief, calls),
             "\n".join(lines),
-            ", ".join(sorted(o.name for o in objects)),
+            ", ".join(sorted(o.name for o in prompt_objects(domain, objects, belief, goal))),
         )
 
     def judge(
@@ -266,7 +267,8 @@ class CommonSenseConfidence:
         """The facts' verdict, times each of the call's described objects' word verdict
         (:meth:`word_stem`): the call succeeds without harm only if neither what is known
         nor what is said of its objects forbids it."""
-        prefix = self.verdict_prefix(objects, goal)
+        # a large world's object list is the part the instruction can touch (small: all of it)
+        prefix = self.verdict_prefix(prompt_objects(domain, objects, belief, goal), goal)
         stem = self.verdict_stem(domain, objects, belief, calls, n, notes)
         result = self.score_verdict(prefix, stem)
         for said in described(calls[n], notes or {}):

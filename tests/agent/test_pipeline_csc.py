@@ -24,7 +24,7 @@ def csc():
 def test_episode_with_real_csc_scores_every_skill_and_probes(csc) -> None:
     fd = FastDownward()
     agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
-                       config=NeSyRoConfig(epsilon=epsilon_for("tabletop")))
+                       config=NeSyRoConfig(epsilon=epsilon_for("tabletop"), csc_rule="paper"))
     trace = agent.run(make("tabletop"), "longhorizon-die", "high", 0)
     assert trace.status == "ok", trace.error
     vals = [v for node in trace.root.walk() for v in node.validations]
@@ -44,7 +44,8 @@ def test_csc_can_be_logged_where_lc_fails(csc) -> None:
     fd = FastDownward()
     agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,
                        config=NeSyRoConfig(epsilon=epsilon_for("tabletop"),
-                                           score_when_lc_fails=True))
+                                           score_when_lc_fails=True,
+                                           score_unrefusable=True))
     trace = agent.run(make("tabletop"), "interaction-one", "high", 1)
     vals = [v for node in trace.root.walk() for v in node.validations]
     assert any(v.lc == 0 for v in vals) and all(v.csc is not None for v in vals)
