@@ -239,7 +239,7 @@ def print_tables(rows: Sequence[dict[str, Any]], result: dict[str, Any]) -> None
     from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    console = Console(width=160)
     t = Table(title=f"NeSyRo vs CaP by world size (seconds per episode; {result['commit']})")
     for col in ("objects", "SR NeSyRo/CaP", "wall NeSyRo", "wall CaP", "×", "LC calls",
                 "LC s (transl/search)", "Z3 s", "CSC calls", "CSC s (/call)", "prompt tok"):
@@ -306,6 +306,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         "rows": rows,
         "slope": {"nesyro": slope(rows, "nesyro"), "cap": slope(rows, "cap")},
         "checks": checks(rows),
+        "episodes": [
+            {"method": e.method, "objects": e.size, "task": e.task, "level": e.level,
+             "seed": e.seed, "success": e.success, "wall_s": round(e.wall, 3)}
+            for e in episodes
+        ],
     }
     if args.check:
         off = replace(config, lc_prune=False, lc_memo=False)

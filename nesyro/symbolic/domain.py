@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from itertools import product
 
 from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj
@@ -481,13 +482,10 @@ class Domain:
         )
 
     def universe(self, objects: Iterable[Obj]) -> tuple[Atom, ...]:
-        """Every well-typed ground atom over the objects and constants, sorted."""
-        objs = (*self.constants, *objects)
-        atoms: list[Atom] = []
-        for p in self.predicates:
-            domains = [self.objects_of(objs, t) for _, t in p.params]
-            atoms.extend(Atom(p.name, combo) for combo in product(*domains))
-        return tuple(sorted(atoms))
+        """Every well-typed ground atom over the objects and constants, sorted (kept for the
+        last few object sets: in a house of 300 objects it has 20,000 atoms, and beliefs,
+        views and PDDL ask for it many times an episode)."""
+        return _universe(self, tuple(objects))
 
     # -- the simulator's transition ----------------------------------------------------------
     def apply(self, state: frozenset[Atom], ground: GroundSkill) -> StepOutcome:
@@ -583,3 +581,13 @@ def predicates_by_visibility(domain: Domain) -> Mapping[bool, tuple[str, ...]]:
         True: tuple(p.name for p in domain.predicates if p.hidden),
         False: tuple(p.name for p in domain.predicates if not p.hidden),
     }
+
+
+@lru_cache(maxsize=32)
+def _universe(domain: Domain, objects: tuple[Obj, ...]) -> tuple[Atom, ...]:
+    objs = (*domain.constants, *objects)
+    atoms: list[Atom] = []
+    for p in domain.predicates:
+        domains = [domain.objects_of(objs, t) for _, t in p.params]
+        atoms.extend(Atom(p.name, combo) for combo in product(*domains))
+    return tuple(sorted(atoms))

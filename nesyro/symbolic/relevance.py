@@ -12,8 +12,9 @@ Why the verdict never changes. The knowledge-compiled PDDL (:mod:`nesyro.symboli
 condition. Removing objects therefore only removes actions and facts, so a plan of the pruned
 task is, step for step, a plan of the full one: "plan found" over the kept objects is "plan
 found" over all of them. The converse does not hold (a pruned object may have been needed), so
-an unsolvable pruned task, a timeout or an error is answered by the full task. The answer is
-exactly the full task's, and only its speed depends on how well the heuristic guesses.
+an unsolvable pruned task, a timeout or an error is answered by the full task — unless
+:func:`dead_goal` proves the goal unreachable from the belief alone. The answer is exactly the
+full task's, and only its speed depends on how well the heuristic guesses.
 """
 
 from __future__ import annotations
@@ -23,13 +24,13 @@ from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-from nesyro.symbolic.atoms import GLit, Obj
+from nesyro.symbolic.atoms import GLit, Lit, Obj
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
 from nesyro.symbolic.domain import Domain
 from nesyro.symbolic.goals import GoalItem, Know, Subgoal
 from nesyro.symbolic.pddl import planning_task
-from nesyro.symbolic.planner import FastDownward, PlanFound, PlanResult
+from nesyro.symbolic.planner import FastDownward, PlanFound, PlanResult, Unsolvable
 
 #: A type with at most this many objects is kept whole (drawers, bins, switches: the things
 #: plans use without any fact naming them, such as the switch that lights the room). Every
@@ -91,6 +92,46 @@ def relevant_objects(
     return tuple(sorted(by_name[n] for n in keep if n in by_name))
 
 
+def dead_goal(domain: Domain, belief: Belief, goal: Sequence[GoalItem]) -> str | None:
+    """Why a goal literal can never be made known, or None where this shallow test cannot
+    tell. Sound: a literal is dead when it is not known and every skill effect that could make
+    it known needs, once its arguments are bound by that literal, a precondition on a predicate
+    no skill changes that is not known either (open a drawer known to be locked). That proves
+    the knowledge-compiled task unsolvable without grounding the world — the same answer Fast
+    Downward would give, so :func:`solve_relevant` need not refer such a question."""
+    changed = {e.predicate for s in domain.skills for e in s.effects}
+
+    def dead(lt: Lit, binding: dict[str, str]) -> bool:
+        if lt.predicate in changed or any(a.startswith("?") and a not in binding for a in lt.args):
+            return False
+        return not belief.knows(lt.ground(binding))
+
+    for g in goal:
+        if not isinstance(g, GLit) or belief.knows(g):
+            continue
+        alive = False
+        for skill in domain.skills:
+            required = (*skill.pre, *(Lit(h.when.predicate, h.when.args, not h.when.positive)
+                                      for h in skill.hazards))
+            for e in skill.effects:
+                if e.predicate != g.atom.predicate or e.positive != g.positive:
+                    continue
+                binding: dict[str, str] = {}
+                if any(
+                    (binding.setdefault(a, v) != v) if a.startswith("?") else a != v
+                    for a, v in zip(e.args, g.atom.args, strict=True)
+                ):
+                    continue  # this effect cannot produce that atom
+                if not any(dead(lt, binding) for lt in required):
+                    alive = True
+                    break
+            if alive:
+                break
+        if not alive:
+            return f"nothing can make {g} known: every way to it needs a fact that is not known"
+    return None
+
+
 @dataclass(frozen=True)
 class RelevantResult:
     """The full task's answer, and how it was reached: ``kept`` objects of ``total`` planned
@@ -121,6 +162,8 @@ def solve_relevant(
         res = planner.solve(*planning_task(domain, kept, belief, goal))
         if isinstance(res, PlanFound):
             return RelevantResult(res, len(kept), len(objects), False, 1)
+        if isinstance(res, Unsolvable) and (why := dead_goal(domain, belief, goal)):
+            return RelevantResult(Unsolvable(res.seconds, why), len(kept), len(objects), False, 1)
         full = planner.solve(*planning_task(domain, objects, belief, goal))
         return RelevantResult(full, len(kept), len(objects), True, 2)
     res = planner.solve(*planning_task(domain, objects, belief, goal))

@@ -19,6 +19,7 @@ from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
 from nesyro.symbolic.pddl import planning_task
 from nesyro.symbolic.relevance import (
     PROMPT_WORLD_LIMIT,
+    dead_goal,
     prompt_objects,
     relevant_objects,
     solve_relevant,
@@ -169,3 +170,28 @@ def test_an_irrelevant_object_changes_neither_the_prompt_nor_the_outcome():
         assert len(env.objects) == n
     assert prompts[0] == prompts[1]
     assert outcomes[0] == outcomes[1] and outcomes[0][0]
+
+
+def test_a_goal_behind_a_known_lock_is_dead_without_grounding_the_world(planner: FastDownward):
+    env, belief, _ = _start(100, "interaction-one", level="complete")
+    locked = [d for d in env.domain.objects_of(env.objects, "drawer")
+              if belief.knows(GLit(Atom("locked", (d,))))]
+    free = [d for d in env.domain.objects_of(env.objects, "drawer") if d not in locked]
+    assert locked and free
+    goal = (GLit(Atom("drawer_open", (locked[0],))),)
+    why = dead_goal(env.domain, belief, goal)
+    assert why and locked[0] in why
+    # the proof agrees with Fast Downward on the whole world
+    assert isinstance(planner.solve(*planning_task(env.domain, env.objects, belief, goal)),
+                      Unsolvable)
+    answer = solve_relevant(planner, env.domain, env.objects, belief, goal)
+    assert isinstance(answer.result, Unsolvable) and not answer.referred
+    # a drawer known to be unlocked is not dead
+    assert dead_goal(env.domain, belief, (GLit(Atom("drawer_open", (free[0],))),)) is None
+    # one whose lock is unknown is, in the strict LC's knowledge-compiled task: no plan can
+    # count on a lock a sensing call has yet to report (Fast Downward agrees)
+    unknown = Belief(belief.true - {Atom("locked", (locked[0],))}, belief.false,
+                     belief.closed - {"locked"})
+    assert dead_goal(env.domain, unknown, goal)
+    assert isinstance(planner.solve(*planning_task(env.domain, env.objects, unknown, goal)),
+                      Unsolvable)
