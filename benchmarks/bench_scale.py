@@ -1,5 +1,5 @@
 """What NeSyRo costs as the house grows: NeSyRo and Code as Policies side by side on the same
-episodes in household worlds of 11 to 300 objects (``household-scale:N``, the tabletop's eight
+episodes in household worlds of 17 to 300 objects (``household-scale:N``, the tabletop's eight
 tasks of the four types among shelves of everyday items).
 
 Per size it prints, per episode: wall time of each method and their ratio; LC's planner calls
@@ -13,7 +13,7 @@ log scales; ``--json`` prints everything as JSON instead of tables.
 ``--check`` runs every episode of NeSyRo again with LC's pruning and verdict memo switched off
 and compares each validated call's LC verdict (status and value) between the two runs.
 
-    python benchmarks/bench_scale.py [--sizes 11,30,100,140,300] [--seeds 0-1] [--levels high]
+    python benchmarks/bench_scale.py [--sizes 17,30,100,140,300] [--seeds 0-1] [--levels high]
         [--no-csc] [--no-prune] [--no-memo] [--check] [--plot scale.png] [--json]
 
 Prompt tokens are counted by the CSC model's tokenizer (Gemma 3) when CSC is on, else
@@ -227,10 +227,14 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def commit() -> str:
+    """The commit that produced the figures, "+changes" when the tree had uncommitted ones."""
+    here = Path(__file__).resolve().parent
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                             text=True, check=True, cwd=Path(__file__).resolve().parent)
-        return out.stdout.strip()
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
+                              text=True, check=True, cwd=here).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True, cwd=here).stdout
+        return head + ("+changes" if dirty.strip() else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown commit"
 
@@ -285,7 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     sizes = [int(x) for x in args.sizes.split(",")]
     seeds, levels, tasks = parse_seeds(args.seeds), args.levels.split(","), args.tasks.split(",")
     config = NeSyRoConfig(lc_prune=not args.no_prune, lc_memo=not args.no_memo)
-    csc = None if args.no_csc else default_csc("household-scale:11")
+    csc = None if args.no_csc else default_csc("household-scale:17")
     count = estimate_tokens if csc is None else (lambda s: len(csc.scorer.tokenize(s)))
     episodes: list[Episode] = []
     keys = [(n, t, lv, s) for n in sizes for t in tasks for lv in levels for s in seeds]

@@ -27,9 +27,11 @@ from nesyro.envs.symbolic_env import Scene, World
 from nesyro.envs.world import WorldModel
 from nesyro.symbolic.atoms import Atom, Obj
 
-#: The sizes the scaling benchmark reports (objects in the world, categories not counted;
-#: 11, not 10: the smallest world that holds every task).
-SIZES = (11, 30, 100, 140, 300)
+#: The sizes the scaling benchmark reports (objects in the world, categories not counted).
+#: 17, not 10: the tabletop's own world, the smallest with the same task-relevant core — the
+#: 11-object world that still holds every task is an easier one (every look-alike real, no
+#: locks), so success there says nothing about what size costs.
+SIZES = (17, 30, 100, 140, 300)
 #: Everyday things a house holds that look like none of the tasks' categories.
 FILLER = (
     "mug", "book", "pen", "sock", "bowl", "towel", "remote", "glass", "fork", "candle",
