@@ -152,7 +152,8 @@ def main() -> int:
 
 
 def validation_table(console: Console, threads: int | None, repeats: int) -> int:
-    """ms per judged call, cold and warm, per CSC method, on a real validation pass."""
+    """ms per judged call, cold and warm, per CSC method, on a real validation pass, and the
+    warm calls a second (issue 24's target: 100 ms a call, i.e. 10 calls/s, on one thread)."""
     from nesyro.agent.csc import METHODS, CommonSenseConfidence
     from nesyro.agent.demos import DemoRetriever
     from nesyro.envs.registry import make
@@ -178,7 +179,7 @@ def validation_table(console: Console, threads: int | None, repeats: int) -> int
     table = Table(
         title=f"CSC per validation call ({scorer.name}, {scorer_threads(threads)} threads)"
     )
-    for col in ("method", "cold ms", "warm ms", "cold/warm", "max |cold - warm|"):
+    for col in ("method", "cold ms", "warm ms", "cold/warm", "warm calls/s", "max |cold - warm|"):
         table.add_column(col, justify="right" if col != "method" else "left")
     for method in METHODS:
         csc = CommonSenseConfidence(scorer, retriever, method=method)
@@ -203,7 +204,8 @@ def validation_table(console: Console, threads: int | None, repeats: int) -> int
                 warm.append(time.perf_counter() - t)
                 diff = max(diff, abs(v - values_cold[n]))
         c, w = _ms(cold), _ms(warm)
-        table.add_row(method, f"{c:.0f}", f"{w:.0f}", f"{c / w:.1f}x", f"{diff:.2g}")
+        table.add_row(method, f"{c:.0f}", f"{w:.0f}", f"{c / w:.1f}x", f"{1000 / w:.2f}",
+                      f"{diff:.2g}")
     console.print(table)
     console.print(f"load average: {os.getloadavg()[0]:.2f} (other jobs on the cores skew these)")
     scorer.close()

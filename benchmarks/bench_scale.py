@@ -195,6 +195,7 @@ def checks(rows: Sequence[dict[str, Any]]) -> list[tuple[str, bool | None, str]]
 
 def plot(rows: Sequence[dict[str, Any]], path: Path, commit: str) -> None:
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -210,6 +211,8 @@ def plot(rows: Sequence[dict[str, Any]], path: Path, commit: str) -> None:
             ax.plot(xs, [max(y, 1e-3) for y in ys], marker="o", label=label)
     ax.set_xscale("log")
     ax.set_yscale("log")
+    ax.set_xticks(xs, [str(x) for x in xs])
+    ax.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
     ax.set_xlabel("objects in the world")
     ax.set_ylabel("seconds per episode")
     ax.set_title(f"NeSyRo and CaP cost against world size ({commit})", fontsize=9)

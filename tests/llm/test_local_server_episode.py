@@ -26,7 +26,7 @@ pytest.importorskip("llama_cpp")
 from stub_server import closed_port  # noqa: E402
 
 from nesyro.agent.build import make_agent  # noqa: E402
-from nesyro.agent.calibrate import epsilon_for  # noqa: E402
+from nesyro.agent.calibrate import csc_may_refuse, epsilon_for  # noqa: E402
 from nesyro.agent.csc import CommonSenseConfidence  # noqa: E402
 from nesyro.agent.demos import DemoRetriever  # noqa: E402
 from nesyro.agent.pipeline import NeSyRoConfig  # noqa: E402
@@ -182,8 +182,10 @@ def test_scorer_and_feedback_through_the_local_server(server: LocalServer) -> No
     )
     trace = _run(_agent(OfflineWriter(fd), scorer, fd))
     assert trace.status == "ok", trace.error
-    validations = [v for n in trace.root.walk() for v in n.validations]
-    scored = [v for v in validations if v.lc != 0]  # CSC is skipped where LC is 0
+    domain = make("tabletop").domain
+    # CSC is skipped where LC is 0, and where the risk rule says it may not refuse the call
+    scored = [v for n in trace.root.walk() for v in n.validations if v.lc != 0
+              and csc_may_refuse(domain, v.call.partition("(")[0], n.depth > 0)]
     assert scored and all(v.csc is not None and 0 < v.csc <= 1 for v in scored)
     # every scored validation is counted; over HTTP the verdict asks for its two answers
     # (" true", " false") one request each, and a call judged again is answered from the memo

@@ -13,10 +13,11 @@ from nesyro.domains.household.tabletop import ONE_DRAWER, TOMATOES
 from nesyro.envs.base import Level
 from nesyro.envs.checker import check_env
 from nesyro.envs.registry import make
+from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief
-from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
 from nesyro.symbolic.pddl import planning_task
+from nesyro.symbolic.planner import FastDownward, PlanFound, Unsolvable
 from nesyro.symbolic.relevance import (
     PROMPT_WORLD_LIMIT,
     dead_goal,
@@ -24,6 +25,17 @@ from nesyro.symbolic.relevance import (
     relevant_objects,
     solve_relevant,
 )
+
+
+class _Recording:
+    """A writer that keeps the prompts it was sent."""
+
+    def __init__(self, inner: CodeWriter) -> None:
+        self.inner, self.name, self.prompts = inner, inner.name, []
+
+    def write(self, request: WriteRequest) -> WriteResult:
+        self.prompts.append(request.prompt)
+        return self.inner.write(request)
 
 
 def _start(n: int, task: str, seed: int = 1000, level: str = "high"):
@@ -152,17 +164,9 @@ def test_an_irrelevant_object_changes_neither_the_prompt_nor_the_outcome():
     prompts, outcomes = [], []
     for n in (44, 45):
         planner = FastDownward(timeout_s=60)
-        seen: list[str] = []
-        inner = default_writer(planner, 0.0, 1002)
-
-        class Recording:
-            name = inner.name
-
-            def write(self, request):  # noqa: ANN001, ANN202 - the CodeWriter protocol
-                seen.append(request.prompt)
-                return inner.write(request)
-
-        agent = make_agent("nesyro-no-csc", writer=Recording(), planner=planner, csc=None)
+        writer = _Recording(default_writer(planner, 0.0, 1002))
+        seen = writer.prompts
+        agent = make_agent("nesyro-no-csc", writer=writer, planner=planner, csc=None)
         env = make(f"household-scale:{n}")
         trace = agent.run(env, "relocation-tomatoes", "low", 1002, 0.0)
         prompts.append(seen[0])
