@@ -115,7 +115,8 @@ _TOKEN = re.compile(
 
 
 def tokenize(text: str, lexicon: Lexicon) -> tuple[Token, ...]:
-    """Lower-case tokens; fillers ("please") dropped, contractions ("what's") expanded."""
+    """Lower-case tokens; fillers ("please") dropped, contractions ("what's") expanded,
+    synonyms ("rubbish") read as the scene's word ("trash")."""
     out: list[Token] = []
     for m in _TOKEN.finditer(text.lower().replace("-", " ")):
         kind = m.lastgroup
@@ -134,6 +135,8 @@ def tokenize(text: str, lexicon: Lexicon) -> tuple[Token, ...]:
                     f"cannot read {value!r} in {text.strip()!r}: write it out (e.g. 'what is')"
                 )
             words = [(w, "word") for w in lexicon.contractions[value].split()]
+        elif kind == "word" and value in lexicon.synonyms:
+            words = [(w, "word") for w in lexicon.synonyms[value].split()]
         elif kind == "word" and value.isdigit():
             words = [(value, "num")]
         elif kind == "atom":
@@ -385,6 +388,7 @@ class _Parser:
             for n in names:
                 self.siblings[n] = tuple(dict.fromkeys((*self.siblings.get(n, (n,)), *names)))
         self.preps = sorted((tuple(p.split()) for p in lexicon.prepositions), key=lambda p: -len(p))
+        self.requests = sorted((tuple(r.split()) for r in lexicon.requests), key=lambda r: -len(r))
 
     # -- token helpers ---------------------------------------------------------------------
     def peek(self, k: int = 0) -> Token | None:
@@ -506,8 +510,29 @@ class _Parser:
 
     def context(self) -> bool:
         """``in a dark room`` / ``in the dark`` / ``with the lights off``: a condition the
-        instruction states (the lexicon's ``conditions``), and/or the room it happens in."""
+        instruction states (the lexicon's ``conditions``), and/or the room it happens in; also
+        as a clause of its own (``the room is dark``, ``it is dark``, ``the lights are off``);
+        and a polite opener (``could you``), which says nothing."""
         start = self.pos
+        for req in self.requests:
+            if self.accept_phrase(req):
+                return True
+        if self.accept("the", "it") is not None or self.word() in self.place_forms:
+            self.accept(*self.place_forms)
+            if self.accept(*_BE):
+                said = next((lt for words, lt in self.conditions if self.accept_phrase(words)),
+                            None)
+                if said is not None:
+                    self.hints.append(said)
+                    return True
+            self.pos = start
+            said = None
+            if self.accept("the"):  # "the lights are off": the condition's own words
+                said = self._condition_said_with_be()
+            if said is not None:
+                self.hints.append(said)
+                return True
+            self.pos = start
         if self.accept("in", "with"):
             self.accept("a", "an", "the")
             said = next((lt for words, lt in self.conditions if self.accept_phrase(words)), None)
@@ -518,6 +543,16 @@ class _Parser:
                 return True
         self.pos = start
         return False
+
+    def _condition_said_with_be(self) -> GLit | None:
+        """A condition of two words said with a verb between them: "lights are off" for the
+        lexicon's "lights off"."""
+        for words, lt in self.conditions:
+            if len(words) == 2 and self.word() == words[0] and self.word(1) in _BE \
+                    and self.word(2) == words[1]:
+                self.pos += 3
+                return lt
+        return None
 
     # -- clauses -------------------------------------------------------------------------------
     def verb_at(self, i: int) -> tuple[str, int, tuple[str, ...], bool] | None:
@@ -859,8 +894,9 @@ class _Parser:
                 )
             dest, dest_type, dest_is_obj = target.names[0], self.objects[target.names[0]].type, True
         elif target.kind == "set" and target.type is not None:
-            if target.count != 1:
+            if target.count != 1 and target.category is not None:
                 raise self.fail(f"{target.text!r}: say a single destination", "'onto the <place>'")
+            # "into the drawers": each into one of them, as "into a drawer" is for each
             dest, dest_type, dest_is_obj = target.type, target.type, False
         else:
             raise self.fail(f"{target.text!r} is not a place to put things", self.preps_text())
@@ -1028,9 +1064,13 @@ class _Parser:
             self.accept("of")
             self.accept("the")
             return _Quant(2, False, True, self.span(start))
-        if self.accept("some", "any"):
+        if self.word() in ("some", "any") and not self._number_at(1):
+            self.pos += 1
             return _Quant(None, False, False, self.span(start))
+        self.accept("some", "any")  # "any two drawers": the number says how many
         definite = self.accept("the", "this", "that", "these", "those") is not None
+        if self.word() in ("a", "an") and self.word(1) == "single":  # "a single drawer"
+            self.pos += 1
         t = self.peek()
         n: int | None = None
         if t is not None and t.kind == "num":
@@ -1052,6 +1092,11 @@ class _Parser:
             self.accept("the", "these", "those")
             partitive = True
         return _Quant(n, False, definite, self.span(start), partitive)
+
+    def _number_at(self, k: int) -> bool:
+        t = self.peek(k)
+        return t is not None and (t.kind == "num" or (
+            t.text in self.lex.numbers and t.text not in ("a", "an")))
 
     def object_name_at(self) -> tuple[str, int] | None:
         """The longest run of 1-3 words that spells an object's name (``paper cup``)."""

@@ -52,6 +52,7 @@ _MAPS = (
     "contractions",
     "skill_aliases",
     "qualifiers",
+    "synonyms",
 )
 _IDENT = re.compile(r"[a-z][a-z0-9_]*")
 
@@ -84,7 +85,10 @@ class Lexicon:
     ``place_nouns`` are the rooms such a context may name. ``skill_aliases``: names a model
     might wrongly give a skill (for the offline writer's mistakes). ``qualifiers`` are phrases
     after a noun that narrow what it names to the things of which a literal is known to hold
-    ("the door *in front of you*" -> ``"lies(?x, front)"``, ``?x`` the thing).
+    ("the door *in front of you*" -> ``"lies(?x, front)"``, ``?x`` the thing). ``synonyms``
+    map a word to the word the scene uses for it — a category, an object's name or another
+    noun ("rubbish" -> "trash"); it is read as that word wherever it appears. ``requests`` are
+    polite openers a clause may start with ("could you", "can you"); they say nothing.
     """
 
     verbs: Mapping[str, str] = field(default_factory=dict)
@@ -109,6 +113,8 @@ class Lexicon:
     contractions: Mapping[str, str] = field(default_factory=dict)
     skill_aliases: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
     qualifiers: Mapping[str, str] = field(default_factory=dict)
+    synonyms: Mapping[str, str] = field(default_factory=dict)
+    requests: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         for name in _MAPS:
@@ -234,6 +240,8 @@ ENGLISH = Lexicon(
     universal=("all", "every", "each"),
     place_nouns=("room",),
     fillers=("please", "kindly", "carefully", "gently", "now", "really", "actually", "also"),
+    requests=("could you", "can you", "would you", "will you", "i want you to",
+              "i need you to", "i would like you to"),
     contractions={"what's": "what is", "it's": "it is", "that's": "that is"},
 )
 

@@ -24,6 +24,7 @@ LEXICON = Lexicon(
         "relocate": "move",
         "set": "move",
         "drop": "move",
+        "get": "move",
         "throw away": "throw_away",
         "throw out": "throw_away",
         "throw": "throw_away",
@@ -67,6 +68,9 @@ LEXICON = Lexicon(
         "light": "switch",
         "lamp": "switch",
     },
+    kinds=("wastebasket",),
+    synonyms={"rubbish": "trash", "garbage": "trash", "litter": "trash", "dustbin": "bin",
+              "trashcan": "bin"},
     plurals={"die": "dice"},
     mass_nouns=("trash",),
     adjectives={
