@@ -289,6 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--plot", type=Path, help="write the cost plot here (PNG)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of tables")
     args = ap.parse_args(argv)
+    produced_by = commit()  # before the run: what a later edit of the tree cannot change
     sizes = [int(x) for x in args.sizes.split(",")]
     seeds, levels, tasks = parse_seeds(args.seeds), args.levels.split(","), args.tasks.split(",")
     config = NeSyRoConfig(lc_prune=not args.no_prune, lc_memo=not args.no_memo)
@@ -307,7 +308,7 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr, flush=True)
     rows = summarise(episodes, sizes)
     result: dict[str, Any] = {
-        "commit": commit(), "sizes": sizes, "seeds": seeds, "levels": levels, "tasks": tasks,
+        "commit": produced_by, "sizes": sizes, "seeds": seeds, "levels": levels, "tasks": tasks,
         "csc": csc is not None, "lc_prune": config.lc_prune, "lc_memo": config.lc_memo,
         "token_count": "gemma3 tokenizer" if csc is not None else "words and punctuation",
         "rows": rows,

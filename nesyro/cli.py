@@ -17,7 +17,7 @@ from rich.table import Table
 
 from nesyro.envs.base import TASK_TYPES, Level
 from nesyro.envs.checker import world_domain
-from nesyro.envs.registry import make, names, spec
+from nesyro.envs.registry import families, make, names, spec
 from nesyro.offline.profiles import FAULTS_HELP
 from nesyro.symbolic.belief import Belief
 from nesyro.symbolic.pddl import plan_goal
@@ -73,8 +73,10 @@ def envs_cmd(
             }
         )
     levels = [lv.value for lv in Level]
+    named_by = families()
     if as_json:
-        print(json.dumps({"environments": data, "levels": levels}, indent=2))
+        print(json.dumps({"environments": data, "families": named_by, "levels": levels},
+                         indent=2))
         return
     for env_data in data:
         if "domain" not in env_data:  # unavailable: its install hint, and no empty table
@@ -89,6 +91,8 @@ def envs_cmd(
             keys = ("type", "id", "instruction", "probe_target")
             table.add_row(*(escape(str(t[k] or "")) for k in keys))
         out.print(table)
+    for doc in named_by.values():
+        out.print(f"also: {escape(doc)}", highlight=False)
     out.print(f"observability levels: {', '.join(levels)}")
 
 

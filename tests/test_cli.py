@@ -32,6 +32,9 @@ def test_envs_lists_tasks_by_type_and_levels() -> None:
             assert len(types) == 8 and all(types.count(t) == 2 for t in set(types))
     text = run("envs")
     assert text.returncode == 0 and "Long-Horizon" in text.stdout
+    # the families a name may start with are listed too, with how to name one
+    assert "household-scale" in data["families"]
+    assert "also: household-scale:N" in text.stdout
 
 
 def test_episode_json_has_observation_truth_and_a_plan_that_opens_an_unlocked_drawer() -> None:

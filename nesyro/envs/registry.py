@@ -72,6 +72,7 @@ class EnvSpec:
 _SPECS: dict[str, EnvSpec] = {}
 #: ``prefix:rest`` names resolved by a plug-in (a world file: ``pyrobosim:my_flat.yaml``)
 _FAMILIES: dict[str, Callable[[str], EnvSpec]] = {}
+_FAMILY_DOCS: dict[str, str] = {}  # prefix -> how to name one ("household-scale:N — ...")
 _RESOLVED: dict[str, EnvSpec] = {}  # family names met so far (not listed by names())
 _loaded = False
 
@@ -83,12 +84,20 @@ def register(spec: EnvSpec) -> None:
     _SPECS[spec.name] = spec
 
 
-def register_family(prefix: str, resolve: Callable[[str], EnvSpec]) -> None:
+def register_family(prefix: str, resolve: Callable[[str], EnvSpec], doc: str = "") -> None:
     """Let ``prefix:REST`` name an environment: ``resolve(REST)`` builds its spec on first use
-    (a plug-in whose environments are files a user writes)."""
+    (a plug-in whose environments are files a user writes, or sizes of one world). ``doc``
+    says how to name one, for ``nesyro envs`` ("pyrobosim:PATH.yaml — a world file")."""
     if not prefix or ":" in prefix or any(c.isspace() for c in prefix):
         raise ValueError(f"environment family prefix {prefix!r} must be one word without ':'")
     _FAMILIES[prefix] = resolve
+    _FAMILY_DOCS[prefix] = doc or f"{prefix}:..."
+
+
+def families() -> dict[str, str]:
+    """The registered families, prefix -> how to name one of them."""
+    load_plugins()
+    return dict(sorted(_FAMILY_DOCS.items()))
 
 
 def load_plugins(entry_points: Iterable[metadata.EntryPoint] | None = None) -> None:

@@ -108,4 +108,5 @@ def register_envs() -> None:
     ))
     register(EnvSpec("mujoco-tabletop", _mujoco_tabletop, DOMAIN,
                      doc="the tabletop on MuJoCo physics (needs the mujoco extra)", **_files()))
-    register_family("household-scale", scale_env)
+    register_family("household-scale", scale_env,
+                    "household-scale:N — the tabletop's tasks in a house of N ≥ 11 objects")

@@ -89,4 +89,5 @@ def register_envs() -> None:
     """The entry point: one environment per shipped world, and the ``pyrobosim:`` family."""
     for name, world_file, doc in WORLDS:
         register(_spec(name, _factory(name, world_file), f"{world_file}: {doc}"))
-    register_family("pyrobosim", user_world)
+    register_family("pyrobosim", user_world,
+                    "pyrobosim:PATH.yaml — a PyRoboSim world file of your own")
