@@ -12,7 +12,7 @@ from nesyro.domains.household.scale import composition
 from nesyro.domains.household.tabletop import ONE_DRAWER, TOMATOES
 from nesyro.envs.base import Level
 from nesyro.envs.checker import check_env
-from nesyro.envs.registry import make
+from nesyro.envs.registry import make, names
 from nesyro.policy.writer import CodeWriter, WriteRequest, WriteResult
 from nesyro.symbolic.atoms import Atom, GLit
 from nesyro.symbolic.belief import Belief
@@ -79,14 +79,22 @@ def test_pruning_keeps_what_the_goal_can_use_and_leaves_the_shelves_out():
 def test_every_shipped_world_is_planned_whole():
     """Pruning never engages outside household-scale, so every README sweep plans exactly the
     tasks it planned before (same PDDL text, same plans)."""
-    for name in ("tabletop", "realworld", "household-hazards", "warehouse", "babyai-bosslevel"):
-        env = make(name)
+    checked = 0
+    for name in names():
+        if name.startswith("mujoco"):
+            continue  # the MuJoCo tabletop is the tabletop's world
+        try:
+            env = make(name)
+        except ValueError:
+            continue  # an extra that is not installed
+        checked += 1
         for task in env.tasks():
             for seed in (0, 1):
                 obs, _, _ = env.reset(seed, {"task": task.id, "level": "high", "noise": 0.0})
                 b = Belief().update(obs)
                 kept = relevant_objects(env.domain, env.objects, b, task.goal)
                 assert len(kept) == len(env.objects), (name, task.id, seed)
+    assert checked >= 5
 
 
 def test_a_pruned_no_plan_is_referred_to_the_whole_world(planner: FastDownward):
