@@ -10,8 +10,9 @@ Every import of every module under ``nesyro/`` is read as one of three kinds:
 * *lazy*: inside a function. It hides a circle from the import order, not from the design,
   so the strict circle check counts these too.
 * *typing*: under ``if TYPE_CHECKING:``. Never run; a circle closed only by annotations costs
-  nothing, so the circle checks leave these out, but a dependency is a dependency: the layer
-  rules count all three kinds.
+  nothing at import, but it is still two modules that name each other, so the strictest
+  circle check counts these too; and a dependency is a dependency: the layer rules count all
+  three kinds.
 
 ``from pkg import name`` is an edge to ``pkg.name`` when that is a module, else to ``pkg``.
 Imports by string (``importlib``, entry points) are not seen: they are how plug-ins are
@@ -330,6 +331,13 @@ def test_no_circle_even_through_lazy_imports() -> None:
     design: modules that need each other are one module, or want a third below both."""
     found = cycles(CODE)
     assert not found, "import circles (lazy imports included):\n" + _show(found)
+
+
+def test_no_circle_even_through_typing_imports() -> None:
+    """A circle closed only by annotations never runs, but it is still two modules that name
+    each other: the shared type belongs in a module below both (``agent/config.py``)."""
+    found = cycles(FULL)
+    assert not found, "import circles (typing imports included):\n" + _show(found)
 
 
 # -- layers --------------------------------------------------------------------------------

@@ -17,9 +17,9 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
+    from nesyro.agent.config import NeSyRoConfig
     from nesyro.agent.csc import CommonSenseConfidence
     from nesyro.agent.episode import Agent, Event
-    from nesyro.agent.pipeline import NeSyRoConfig
     from nesyro.llm.feedback import CSCFeedback
     from nesyro.policy.writer import CodeWriter
     from nesyro.symbolic.planner import FastDownward

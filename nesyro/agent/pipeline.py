@@ -21,8 +21,6 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 from nesyro.agent.calibrate import (
-    CSC_RULES,
-    DEFAULT_CSC_RULE,
     FALLBACK_EPSILON,
     RiskCalibration,
     csc_may_refuse,
@@ -30,6 +28,7 @@ from nesyro.agent.calibrate import (
     risk_for,
     risk_threshold,
 )
+from nesyro.agent.config import NeSyRoConfig
 from nesyro.agent.csc import CommonSenseConfidence
 from nesyro.agent.demos import demo_query, relevant_observation
 from nesyro.agent.episode import EpisodeContext, Event, skill_domain
@@ -42,7 +41,6 @@ from nesyro.agent.trace import (
     VerificationRound,
 )
 from nesyro.agent.validation import (
-    LC_MODES,
     LCResult,
     ProbeGoal,
     csc_focus,
@@ -112,54 +110,6 @@ def episode_risk(config: NeSyRoConfig, env: Environment) -> RiskCalibration | No
         return risk_for(env.name)
     except ValueError:
         return None
-
-
-@dataclass(frozen=True)
-class NeSyRoConfig:
-    #: None: the environment's calibrated ε (:func:`episode_epsilon`).
-    epsilon: float | None = None
-    max_verify_rounds: int = 3
-    max_depth: int = 3
-    max_probes: int = 12
-    use_lc: bool = True
-    use_csc: bool = True
-    oracle: bool = False  # NeSyRo-Complete: plans on the hidden truth (upper bound)
-    score_when_lc_fails: bool = False  # also compute CSC when LC = 0 (for the trace only)
-    #: Under the risk rule CSC never refuses a call the model says cannot harm (a sensing-only
-    #: or probe-safe skill, any call of a probe), so its score could only be a note: by
-    #: default it is not computed. True scores them too (calibration on episodes reads them).
-    score_unrefusable: bool = False
-    #: LC mode: "paper" (preconditions known + a plan), "strict" (also every documented hazard
-    #: known not to fire) or "probabilistic" (a probability under the domain's priors).
-    lc: str = "strict"
-    #: Acceptance rule of LC: a skill passes only if LC ≥ lc_min (and CSC ≥ ε when CSC is used).
-    #: Binary LC values make it the paper's rule; it matters for lc="probabilistic".
-    lc_min: float = 0.9
-    #: How CSC decides (:data:`~nesyro.agent.calibrate.CSC_RULES`): ``risk`` — the threshold
-    #: is risk-controlled per episode and CSC never refuses a call the model says cannot harm
-    #: (:func:`~nesyro.agent.calibrate.csc_may_refuse`); ``paper`` — ε per call, every call.
-    csc_rule: str = DEFAULT_CSC_RULE
-    #: The risk rule's α (None: the one the environment was calibrated at); λ is recomputed
-    #: from the calibration's stored harm scores, so any α needs no new episodes.
-    alpha: float | None = None
-    #: LC plans over the objects a question can touch first, the whole world only where that
-    #: finds no plan (:mod:`nesyro.symbolic.relevance`): the same verdicts, faster at scale.
-    lc_prune: bool = True
-    #: LC's verdicts are kept per episode, keyed by the call, the belief, the goal and the
-    #: policy's rest, so a repair round that asks again does not rebuild the PDDL.
-    lc_memo: bool = True
-
-    def __post_init__(self) -> None:
-        if self.csc_rule not in CSC_RULES:
-            raise ValueError(
-                f"unknown CSC rule {self.csc_rule!r}; rules are: {', '.join(CSC_RULES)}"
-            )
-        if self.alpha is not None and not 0.0 < self.alpha < 1.0:
-            raise ValueError(f"alpha must be in (0, 1), got {self.alpha}")
-        if self.lc not in LC_MODES:
-            raise ValueError(f"unknown LC mode {self.lc!r}; modes are: {', '.join(LC_MODES)}")
-        if not 0.0 < self.lc_min <= 1.0:
-            raise ValueError(f"lc_min must be in (0, 1], got {self.lc_min}")
 
 
 @dataclass
