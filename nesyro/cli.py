@@ -362,6 +362,7 @@ def run_cmd(
     ] = False,
 ) -> None:
     """Run a method on one episode and print the policy tree as it grows."""
+    from nesyro.agent.backends import from_settings
     from nesyro.agent.build import make_agent
     from nesyro.agent.calibrate import CSC_RULES
     from nesyro.agent.csc import CommonSenseConfidence
@@ -373,7 +374,6 @@ def run_cmd(
     from nesyro.agent.validation import LC_MODES
     from nesyro.config import resolve
     from nesyro.envs.base import RecordEpisodes
-    from nesyro.llm.backends import from_settings
     from nesyro.llm.pricing import usage_by_role
     from nesyro.llm.scoring import ScorerUnavailable
     from nesyro.policy.writer import WriterError

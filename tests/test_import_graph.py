@@ -365,8 +365,9 @@ LAYERS = [
     ),
     pytest.param(
         ("nesyro.llm",),
-        ("nesyro.agent", "nesyro.bench", "nesyro.cli"),
-        "model backends serve the agent, they do not drive it",
+        ("nesyro.agent", "nesyro.bench", "nesyro.cli", "nesyro.offline", "nesyro.domains"),
+        "model backends serve the agent, they do not drive it; which writer runs (the offline "
+        "one or a model) is chosen above them, in agent/backends.py",
         id="llm",
     ),
     pytest.param(

@@ -17,8 +17,8 @@ def default_writer(
     planner: FastDownward, fault_rate: float | str | FaultProfile = 0.0, seed: int = 0
 ) -> CodeWriter:
     """The offline writer with seeded mistakes if asked — a rate, or a profile (``none``,
-    ``mild``, ``llm``) or its name: the one factory in llm.backends."""
-    from nesyro.llm.backends import make_writer
+    ``mild``, ``llm``) or its name: the one factory in agent.backends."""
+    from nesyro.agent.backends import make_writer
 
     return make_writer("offline", planner=planner, fault_rate=fault_rate, seed=seed)
 

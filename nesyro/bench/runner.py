@@ -64,7 +64,7 @@ class SweepConfig:
     fault_rate: float | str = 0.0  # a rate, or a mistake profile's name (none, mild, llm)
     epsilon: float | None = None
     planner_timeout: float = 30.0
-    csc: str = "embedded"  # a CSC scorer spec (see nesyro.llm.backends.make_scorer)
+    csc: str = "embedded"  # a CSC scorer spec (see nesyro.agent.backends.make_scorer)
     lc: str = "strict"  # the LC mode of the NeSyRo variants (paper | strict | probabilistic)
     csc_rule: str = "risk"  # how CSC decides (risk | paper), recorded in every trace
     alpha: float | None = None  # the risk rule's α (None: the calibration's)
@@ -104,7 +104,7 @@ class NesyroWorkbench:
 
                 self._scorer = load_default_scorer()
             else:  # the paper's CSC-model comparison (Table 6): any other scorer
-                from nesyro.llm.backends import make_scorer
+                from nesyro.agent.backends import make_scorer
 
                 self._scorer = make_scorer(self.config.csc)
         return self._scorer

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
+from nesyro.agent.backends import from_settings, make_feedback, make_scorer, make_writer
 from nesyro.config import ConfigError, Settings, load_config, merge, resolve
 from nesyro.envs.registry import make
-from nesyro.llm.backends import from_settings, make_feedback, make_scorer, make_writer
 from nesyro.llm.budget import Budget, BudgetedLLM, BudgetedWriter, BudgetExhausted
 from nesyro.llm.chat import Completion, Message
 from nesyro.llm.feedback import (

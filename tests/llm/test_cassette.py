@@ -19,10 +19,10 @@ from stub_server import (
 
 pytest.importorskip("openai")
 
+from nesyro.agent.backends import make_scorer, make_writer
 from nesyro.agent.build import make_agent
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.envs.registry import make
-from nesyro.llm.backends import make_scorer, make_writer
 from nesyro.llm.cassette import Cassette, CassetteMiss, request_key
 from nesyro.offline.writer import OfflineWriter
 from nesyro.policy.writer import WriteRequest, WriteResult

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
+from nesyro.agent.backends import make_writer
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import SymbolicEnv
-from nesyro.llm.backends import make_writer
 from nesyro.offline.faults import FaultInjector
 from nesyro.offline.profiles import (
     LLM,

@@ -18,11 +18,11 @@ import pytest
 
 import nesyro.offline
 import nesyro.policy.critic
+from nesyro.agent.backends import make_writer
 from nesyro.agent.baselines import AutoGen
 from nesyro.agent.build import make_agent
 from nesyro.agent.methods import METHODS
 from nesyro.envs.registry import make
-from nesyro.llm.backends import make_writer
 from nesyro.offline import mistakes as mk
 from nesyro.offline.faults import FaultInjector, FaultyCritic
 from nesyro.offline.profiles import (
