@@ -285,6 +285,7 @@ def _pool(
     shapes: dict[Demo, tuple[str, ...]] = {}
     measured: dict[tuple[str, str], frozenset[Hashable]] = {}
     repeats: dict[tuple[str, str, int], bool] = {}  # worlds are the seed's: one look each
+    drawn: dict[tuple[str, str], set[Hashable]] = {}  # distinct worlds the walk seeds drew
     walks = 0
     for round_ in range(_MAX_ROUNDS):
         for env in envs:
@@ -296,7 +297,9 @@ def _pool(
                         walk_seed = DEMO_SEED_BASE + seed * 1000 + s
                         key = (env.name, task, walk_seed)
                         if key not in repeats:
-                            repeats[key] = world_of(env, task, walk_seed) in measured[key[:2]]
+                            world = world_of(env, task, walk_seed)
+                            drawn.setdefault(key[:2], set()).add(world)
+                            repeats[key] = world in measured[key[:2]]
                         if repeats[key]:
                             continue
                         rng = random.Random(f"nesyro-demos:{seed}:{env.name}:{task}:{level}:{s}")
@@ -307,10 +310,15 @@ def _pool(
         if not _missing(envs[0].domain, seen):
             break
     if not walks:
+        most = max(len(w) for w in drawn.values())
+        tried = len(repeats) // max(1, len(drawn))
         raise ValueError(
             f"every seeded layout of {', '.join(e.name for e in envs)} repeats one the "
-            f"benchmark measures on (seeds below {BENCHMARK_SEEDS}): the scenes need more "
-            "hidden-state variety for demonstrations"
+            f"benchmark measures on (seeds below {BENCHMARK_SEEDS}): {tried} walk seeds per "
+            f"task drew at most {most} distinct layout(s), all among the benchmark's; a scene "
+            f"needs more hidden-state variety than {BENCHMARK_SEEDS} seeds exhaust (about "
+            f"{BENCHMARK_SEEDS.bit_length()} independent binary hidden facts per task, e.g. "
+            "locks, contents or look-alikes)"
         )
     pool: dict[str, dict[str, list[Demo]]] = {}
     for demo, kind in seen.items():

@@ -203,7 +203,8 @@ def test_demo_generation_refuses_mixed_domains(crates_registered: None) -> None:
         SCENE, name="fixed", build=lambda _rng, task: SCENE.build(Random(0), task)
     )
     register(EnvSpec("fixed", lambda: SymbolicEnv(fixed), DOMAIN))
-    with pytest.raises(ValueError, match="every seeded layout of fixed repeats one the benchmark"):
+    with pytest.raises(ValueError, match="every seeded layout of fixed repeats one the benchmark"
+                       r".*drew at most 1 distinct layout\(s\)"):
         generate_demos(("fixed",))
     assert Obj("fruit", "label") in DOMAIN.constants
 
