@@ -39,7 +39,7 @@ from nesyro.agent.build import default_csc, default_writer, make_agent
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.domains.household.scale import SIZES
 from nesyro.envs.registry import make
-from nesyro.policy.writer import WriteRequest, WriteResult
+from nesyro.policy.writer import EpisodicWriter, WriteRequest, WriteResult
 from nesyro.symbolic.planner import FastDownward
 
 TASKS = (
@@ -57,9 +57,8 @@ class CountingWriter:
         self.tokens = 0
 
     def start_episode(self) -> None:
-        start = getattr(self.inner, "start_episode", None)
-        if start is not None:
-            start()
+        if isinstance(self.inner, EpisodicWriter):
+            self.inner.start_episode()
 
     def write(self, request: WriteRequest) -> WriteResult:
         self.tokens += self.count(request.prompt)

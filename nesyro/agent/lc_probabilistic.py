@@ -209,8 +209,7 @@ def probabilistic_lc(
     if false:
         return ProbabilisticLC(0.0, atoms, unpriored, (), True, 0, 0, false, "false")
     know = {it.atom for it in goal if isinstance(it, Know)}
-    changed = {e.predicate for s in domain.skills for e in s.effects}
-    static = {pr.name for pr in domain.predicates if pr.name not in changed}
+    static = domain.static_predicates
     p = [float(priors[a]) for a in atoms]  # type: ignore[arg-type]
     key = f"{seed}|{call}|{','.join(map(str, atoms))}"
     hyps, exact = _hypotheses(atoms, p, bound, samples, key)

@@ -91,12 +91,6 @@ def without_hazards(domain: Domain) -> Domain:
     )
 
 
-def static_predicates(domain: Domain) -> frozenset[str]:
-    """Predicates no skill changes: an unknown one can only be sensed, never planned for."""
-    changed = {e.predicate for s in domain.skills for e in s.effects}
-    return frozenset(p.name for p in domain.predicates if p.name not in changed)
-
-
 def logic_confidence(
     domain: Domain,
     objects: Sequence[Obj],
@@ -199,7 +193,7 @@ def _binary_lc(
     # is met by the call itself (re-planning it could fail where sensing cannot be repeated —
     # an opened box is gone)
     goal = [g for g in goal if not (isinstance(g, Know) and g.atom in ground.senses)]
-    static = static_predicates(domain)
+    static = domain.static_predicates
     blocked = tuple(
         sorted(
             {

@@ -71,8 +71,8 @@ class EnvSpec:
 
 _SPECS: dict[str, EnvSpec] = {}
 #: ``prefix:rest`` names resolved by a plug-in (a world file: ``pyrobosim:my_flat.yaml``)
-_FAMILIES: dict[str, Callable[[str], EnvSpec]] = {}
-_FAMILY_DOCS: dict[str, str] = {}  # prefix -> how to name one ("household-scale:N — ...")
+#: prefix -> (how to resolve the rest, how to name one: "household-scale:N — ...")
+_FAMILIES: dict[str, tuple[Callable[[str], EnvSpec], str]] = {}
 _RESOLVED: dict[str, EnvSpec] = {}  # family names met so far (not listed by names())
 _loaded = False
 
@@ -90,14 +90,13 @@ def register_family(prefix: str, resolve: Callable[[str], EnvSpec], doc: str = "
     says how to name one, for ``nesyro envs`` ("pyrobosim:PATH.yaml — a world file")."""
     if not prefix or ":" in prefix or any(c.isspace() for c in prefix):
         raise ValueError(f"environment family prefix {prefix!r} must be one word without ':'")
-    _FAMILIES[prefix] = resolve
-    _FAMILY_DOCS[prefix] = doc or f"{prefix}:..."
+    _FAMILIES[prefix] = (resolve, doc or f"{prefix}:...")
 
 
 def families() -> dict[str, str]:
     """The registered families, prefix -> how to name one of them."""
     load_plugins()
-    return dict(sorted(_FAMILY_DOCS.items()))
+    return {prefix: doc for prefix, (_, doc) in sorted(_FAMILIES.items())}
 
 
 def load_plugins(entry_points: Iterable[metadata.EntryPoint] | None = None) -> None:
@@ -160,7 +159,7 @@ def spec(name: str) -> EnvSpec:
     found = _SPECS.get(name) or _RESOLVED.get(name)
     prefix, sep, rest = name.partition(":")
     if found is None and sep and prefix in _FAMILIES:
-        found = _RESOLVED[name] = _FAMILIES[prefix](rest)
+        found = _RESOLVED[name] = _FAMILIES[prefix][0](rest)
     if found is None:
         if sep:
             raise ValueError(

@@ -240,6 +240,13 @@ class Domain:
         return tuple(p.name for p in self.predicates)
 
     @property
+    def static_predicates(self) -> frozenset[str]:
+        """Predicates no skill's effects change: an unknown one can only be sensed, never
+        planned for, and an unknown precondition on one blocks every plan through it."""
+        changed = {e.predicate for s in self.skills for e in s.effects}
+        return frozenset(p.name for p in self.predicates if p.name not in changed)
+
+    @property
     def type_names(self) -> tuple[str, ...]:
         return ("object", *(t.name for t in self.types))
 

@@ -99,10 +99,12 @@ def dead_goal(domain: Domain, belief: Belief, goal: Sequence[GoalItem]) -> str |
     no skill changes that is not known either (open a drawer known to be locked). That proves
     the knowledge-compiled task unsolvable without grounding the world — the same answer Fast
     Downward would give, so :func:`solve_relevant` need not refer such a question."""
-    changed = {e.predicate for s in domain.skills for e in s.effects}
+    static = domain.static_predicates
 
     def dead(lt: Lit, binding: dict[str, str]) -> bool:
-        if lt.predicate in changed or any(a.startswith("?") and a not in binding for a in lt.args):
+        if lt.predicate not in static or any(
+            a.startswith("?") and a not in binding for a in lt.args
+        ):
             return False
         return not belief.knows(lt.ground(binding))
 
