@@ -2,7 +2,7 @@
 
 At household scale most objects have nothing to do with a given LC question ("is two tomatoes
 on the plate still reachable after this call?"): a mug on a shelf only makes Fast Downward's
-translator ground thousands more actions (10.9 s of translation at 300 objects, 0.09 s at 17).
+translator ground thousands more actions.
 :func:`relevant_objects` keeps the objects a question can plausibly need; :func:`solve_relevant`
 plans over them and refers every answer that is not a plan to the full task.
 
