@@ -28,6 +28,7 @@ from typing import Any
 from nesyro.bench.runner import run_sweep
 from nesyro.bench.store import rows_from
 from nesyro.bench.suite import grid, parse_seeds
+from nesyro.config import resolve
 from nesyro.envs.registry import make
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.domain import DomainError
@@ -268,8 +269,8 @@ def main() -> None:
         db = Path(args.db_dir) / f"{env}-{tag}.sqlite"
         keys = grid(env, METHODS, args.levels, args.trials, args.tasks, 0.0, seeds)
         print(f"{env}: {len(keys)} episodes into {db}", file=sys.stderr)
-        run_sweep(keys, db, workers=args.workers, fault_rate=args.faults,
-                  csc_rule=args.csc_rule, alpha=args.alpha)
+        settings = resolve(faults=args.faults, csc_rule=args.csc_rule, alpha=args.alpha)
+        run_sweep(keys, db, workers=args.workers, settings=settings)
         rows = [r for r in rows_from([db], with_trace=True)
                 if (r["task"], r["level"], r["seed"], r["method"])
                 in {(k.task, k.level, k.seed, k.method) for k in keys}]

@@ -24,6 +24,7 @@ from pathlib import Path
 from nesyro.bench.runner import run_sweep
 from nesyro.bench.store import rows_from
 from nesyro.bench.suite import grid
+from nesyro.config import resolve
 from nesyro.envs.base import LEVELS
 
 MODES = ("paper", "strict", "probabilistic")
@@ -46,7 +47,8 @@ def main() -> None:
     for mode in MODES:
         db = db_dir / f"lc-{mode}.sqlite"
         summary = run_sweep(keys, db, executor="serial" if args.workers == 1 else "pool",
-                            workers=args.workers, no_csc=True, progress=False, lc=mode)
+                            workers=args.workers, progress=False,
+                            settings=resolve(csc="none", faults="0", lc=mode))
         seconds[mode] = summary.seconds
         rows[mode] = rows_from([db], {"method": METHOD, "env": args.env}, with_trace=True)
         bad = [r for r in rows[mode] if (r["trace"] or {}).get("lc_mode") != mode]

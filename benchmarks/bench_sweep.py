@@ -25,6 +25,7 @@ from nesyro.bench.report import report
 from nesyro.bench.runner import EXECUTORS, SweepError, default_workers, run_sweep
 from nesyro.bench.store import StoreError
 from nesyro.bench.suite import grid, parse_methods
+from nesyro.config import resolve
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -70,7 +71,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor=args.executor,
             workers=workers,
             address=args.address,
-            no_csc=not args.csc,
+            settings=resolve(csc=None if args.csc else "none", faults="0"),
             progress=not args.quiet,
         )
     except (SweepError, StoreError, ValueError) as e:

@@ -14,7 +14,10 @@ probe_goal = "symbolic"               # MakeProbeGoal: symbolic | llm
 model = "embedded"                    # embedded | llamacpp:/path.gguf | hf:NAME | openai-compatible
 
 [run]
-epsilon = 0.2
+epsilon = 0.2                         # default: the environment's calibrated threshold
+lc = "strict"                         # paper | strict | probabilistic
+csc_rule = "risk"                     # risk | paper
+faults = "llm"                        # the offline writer's mistakes: none | mild | llm | 0.3
 max_tokens_per_episode = 20000
 max_llm_calls = 30
 max_llm_seconds = 600                 # wall time an episode may wait on LLMs
@@ -106,13 +109,49 @@ class CSCSettings(_Section):
 
 
 class RunSettings(_Section):
+    """How NeSyRo decides: ε, LC mode, CSC rule and α are resolved here, once, for the CLI,
+    the Python API and the benchmark alike (their checks are the agent layer's own)."""
+
     epsilon: float | None = Field(None, ge=0, le=1)
+    lc: str = Field("strict", description="LC mode: paper | strict | probabilistic")
+    csc_rule: str = Field("risk", description="how CSC decides: risk | paper")
+    alpha: float | None = Field(None, description="the risk rule's α (None: calibrated)")
+    faults: str = Field("llm", description="the offline writer's mistakes: a profile or rate")
     max_tokens_per_episode: int | None = Field(None, ge=1)
     max_llm_calls: int | None = Field(None, ge=1)
     max_llm_seconds: float | None = Field(None, gt=0)
     max_verify_rounds: int | None = Field(None, ge=1, le=20)
     max_depth: int | None = Field(None, ge=0, le=10)
     max_probes: int | None = Field(None, ge=0, le=100)
+
+    @field_validator("lc")
+    @classmethod
+    def _lc(cls, v: str) -> str:
+        from nesyro.agent.validation import check_lc
+
+        return check_lc(v)
+
+    @field_validator("csc_rule")
+    @classmethod
+    def _csc_rule(cls, v: str) -> str:
+        from nesyro.agent.calibrate import check_csc_rule
+
+        return check_csc_rule(v)
+
+    @field_validator("alpha")
+    @classmethod
+    def _alpha(cls, v: float | None) -> float | None:
+        from nesyro.agent.calibrate import check_alpha
+
+        return check_alpha(v)
+
+    @field_validator("faults", mode="before")
+    @classmethod
+    def _faults(cls, v: Any) -> str:
+        from nesyro.offline.profiles import parse_faults
+
+        parse_faults(v)  # a bad profile name or rate: its one-line error
+        return str(v)
 
 
 class Settings(_Section):
@@ -179,6 +218,12 @@ CLI_FLAGS: dict[str, str] = {
     "max_llm_calls": "run.max_llm_calls",
     "max_llm_seconds": "run.max_llm_seconds",
     "max_verify_rounds": "run.max_verify_rounds",
+    "max_depth": "run.max_depth",
+    "max_probes": "run.max_probes",
+    "lc": "run.lc",
+    "csc_rule": "run.csc_rule",
+    "alpha": "run.alpha",
+    "faults": "run.faults",
 }
 
 
@@ -186,7 +231,11 @@ def _loc(loc: tuple[int | str, ...]) -> str:
     return ".".join(str(p) for p in loc) or "config"
 
 
-def _describe(e: ValidationError, source: str) -> ConfigError:
+def _describe(
+    e: ValidationError, source: str, flags: Mapping[str, str] | None = None
+) -> ConfigError:
+    """One line; a setting a flag gave is named by its flag (``--alpha``), not its path."""
+    flags = flags or {}
     parts = []
     for err in e.errors(include_url=False)[:3]:
         msg = str(err["msg"]).removeprefix("Value error, ")
@@ -195,15 +244,18 @@ def _describe(e: ValidationError, source: str) -> ConfigError:
         elif err["type"] not in ("value_error", "missing") and "input" in err:
             msg += f" (got {err['input']!r})"
         where = _loc(tuple(err["loc"]))
+        where = flags.get(where, where)
         parts.append(msg if where == "config" else f"{where}: {msg}")
     return ConfigError(f"{source}: " + "; ".join(parts))
 
 
-def _validate(data: Mapping[str, Any], source: str) -> Settings:
+def _validate(
+    data: Mapping[str, Any], source: str, flags: Mapping[str, str] | None = None
+) -> Settings:
     try:
         return Settings.model_validate(dict(data))
     except ValidationError as e:
-        raise _describe(e, source) from None
+        raise _describe(e, source, flags) from None
 
 
 def load_config(path: str | Path) -> Settings:
@@ -228,18 +280,18 @@ def merge(settings: Settings, **flags: Any) -> Settings:
     if flags.get("record") and flags.get("replay"):
         raise ConfigError("command line: --record and --replay exclude each other: choose one")
     data = settings.model_dump()
-    given = []
+    given: dict[str, str] = {}  # setting path -> the flag that gave it
     for name, value in flags.items():
         if value is None:
             continue
         section, key = CLI_FLAGS[name].split(".")
         data[section][key] = value
-        given.append("--" + name.replace("_", "-"))
+        given[CLI_FLAGS[name]] = "--" + name.replace("_", "-")
         if name == "record":
             data["llm"]["replay"] = None
         elif name == "replay":
             data["llm"]["record"] = None
-    return _validate(data, "command line" if given else "config")
+    return _validate(data, "command line" if given else "config", given)
 
 
 def resolve(config: str | Path | None = None, **flags: Any) -> Settings:

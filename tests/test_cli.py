@@ -135,7 +135,7 @@ def test_calibrate_writes_epsilon_and_lambda_and_says_when_alpha_cannot_be_met(
 
 @pytest.mark.parametrize(
     ("args", "needle"),
-    [(("--csc-rule", "vibes"), "unknown CSC rule"), (("--alpha", "2"), "--alpha must be in")],
+    [(("--csc-rule", "vibes"), "unknown CSC rule"), (("--alpha", "2"), "--alpha: alpha must be in")],
 )
 def test_bad_csc_rule_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> None:
     res = run("run", *args)
@@ -308,7 +308,7 @@ def test_envs_prints_an_unavailable_envs_install_hint_whole(
 ) -> None:
     """Rich markup must not eat ``[minigrid]`` from the hint, and an environment that cannot be
     made gets its one line, not an empty task table."""
-    import nesyro.cli as cli
+    import nesyro.commands.info as cli
 
     real = cli.make
 

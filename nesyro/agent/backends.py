@@ -282,6 +282,17 @@ class Backends:
     cassette: Cassette | None = None
     llm: LLM | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    #: The offline writer's mistakes, to rebuild it for another episode's seed (None: an LLM
+    #: writer, the same object every episode).
+    offline_faults: float | str | FaultProfile | None = None
+
+    def writer_for(self, seed: int, planner: Any = None) -> CodeWriter:
+        """The writer of an episode with this seed (planning on ``planner``): the offline
+        writer's seeded mistakes are the episode's own; a model's writer is shared."""
+        if self.offline_faults is None:
+            return self.writer
+        return make_writer("offline", planner=planner, budget=self.budget,
+                           fault_rate=self.offline_faults, seed=seed)
 
     def start_episode(self) -> None:
         if isinstance(self.writer, EpisodicWriter):
@@ -301,11 +312,14 @@ def from_settings(
     *,
     planner: Any = None,
     need_csc: bool = True,
-    fault_rate: float | str | FaultProfile = 0.0,
+    fault_rate: float | str | FaultProfile | None = None,
     seed: int = 0,
 ) -> Backends:
     """Build writer, scorer, feedback and probe-goal chooser from
-    :class:`nesyro.config.Settings` (one cassette, one budget, one usage log)."""
+    :class:`nesyro.config.Settings` (one cassette, one budget, one usage log). The offline
+    writer's mistakes are ``settings.run.faults`` unless ``fault_rate`` says otherwise."""
+    if fault_rate is None:
+        fault_rate = settings.run.faults
     import os
 
     llm_s, csc_s, run_s = settings.llm, settings.csc, settings.run
@@ -357,4 +371,5 @@ def from_settings(
     probe_goal = LLMProbeGoal(llm) if llm_s.probe_goal == "llm" and llm is not None else None
     if llm_s.probe_goal == "llm" and llm is None:
         raise ValueError("probe_goal = llm needs an LLM writer backend (--llm openai...)")
-    return Backends(writer, scorer, feedback, probe_goal, budget, usage, cassette, llm)
+    return Backends(writer, scorer, feedback, probe_goal, budget, usage, cassette, llm,
+                    offline_faults=fault_rate if llm is None else None)

@@ -67,6 +67,20 @@ CALIBRATION_SEED_BASE = 200_000
 RISK_SEED_BASE = CALIBRATION_SEED_BASE + 50_000
 
 
+
+def check_csc_rule(rule: str) -> str:
+    """``rule`` if it is a CSC rule, else the one-line error every entry point gives."""
+    if rule not in CSC_RULES:
+        raise ValueError(f"unknown CSC rule {rule!r}; rules are: {', '.join(CSC_RULES)}")
+    return rule
+
+
+def check_alpha(alpha: float | None) -> float | None:
+    """``alpha`` if it can bound a share of episodes (None: the calibration's own)."""
+    if alpha is not None and not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
+    return alpha
+
 @dataclass(frozen=True)
 class RiskCalibration:
     """λ for the ``risk`` rule and the episodes it was chosen on.

@@ -8,10 +8,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from nesyro.agent.calibrate import CSC_RULES, DEFAULT_CSC_RULE
-from nesyro.agent.validation import LC_MODES
+from nesyro.agent.calibrate import DEFAULT_CSC_RULE, check_alpha, check_csc_rule
+from nesyro.agent.validation import check_lc
 
-__all__ = ["NeSyRoConfig"]
+__all__ = ["NeSyRoConfig", "check_alpha", "check_csc_rule", "check_lc"]
+
 
 
 @dataclass(frozen=True)
@@ -50,13 +51,8 @@ class NeSyRoConfig:
     lc_memo: bool = True
 
     def __post_init__(self) -> None:
-        if self.csc_rule not in CSC_RULES:
-            raise ValueError(
-                f"unknown CSC rule {self.csc_rule!r}; rules are: {', '.join(CSC_RULES)}"
-            )
-        if self.alpha is not None and not 0.0 < self.alpha < 1.0:
-            raise ValueError(f"alpha must be in (0, 1), got {self.alpha}")
-        if self.lc not in LC_MODES:
-            raise ValueError(f"unknown LC mode {self.lc!r}; modes are: {', '.join(LC_MODES)}")
+        check_csc_rule(self.csc_rule)
+        check_alpha(self.alpha)
+        check_lc(self.lc)
         if not 0.0 < self.lc_min <= 1.0:
             raise ValueError(f"lc_min must be in (0, 1], got {self.lc_min}")

@@ -52,6 +52,13 @@ from nesyro.symbolic.spec import TaskSpec, parse_goal
 LC_MODES = ("paper", "strict", "probabilistic")
 
 
+def check_lc(mode: str) -> str:
+    """``mode`` if it is an LC mode, else the one-line error every entry point gives."""
+    if mode not in LC_MODES:
+        raise ValueError(f"unknown LC mode {mode!r}; modes are: {', '.join(LC_MODES)}")
+    return mode
+
+
 @dataclass(frozen=True)
 class LCResult:
     """``value``: 0 or 1 in the binary modes, a probability for ``probabilistic``, ``None`` when
@@ -113,8 +120,7 @@ def logic_confidence(
     ``seed``, ``bound`` and ``samples`` are read by ``probabilistic`` only. ``prune``: plan
     over the objects the question can touch first (:mod:`nesyro.symbolic.relevance`; the
     binary modes' verdicts are the same either way, only faster at scale)."""
-    if mode not in LC_MODES:
-        raise ValueError(f"unknown LC mode {mode!r}; modes are: {', '.join(LC_MODES)}")
+    check_lc(mode)
     t0 = time.perf_counter()
     try:
         ground = domain.ground(call.skill, call.args, objects)

@@ -30,6 +30,7 @@ from nesyro.bench.suite import EpisodeKey
 
 if TYPE_CHECKING:
     from nesyro.agent.episode import Agent
+    from nesyro.config import Settings
 
 EXECUTORS = ("pool", "ray", "serial")
 Identity = dict[str, tuple[str, str | None]]  # method -> (writer, csc_model)
@@ -55,93 +56,45 @@ class Workbench(Protocol):
 class SweepConfig:
     """Everything a worker needs to build its workbench; hashable, picklable, small.
 
-    ``factory`` is ``"module:callable"`` taking this config and returning a
-    :class:`Workbench` — an import path rather than an object so spawned processes and Ray
-    workers can build it themselves (tests point it at fake agents).
+    ``settings``: the run's one settings object (ε, LC mode, CSC rule and α, CSC scorer — its
+    ``none`` is ``--no-csc`` —, the offline writer's mistakes). ``factory`` is
+    ``"module:callable"`` taking this config and returning a :class:`Workbench` — an import
+    path rather than an object so spawned processes and Ray workers can build it themselves
+    (tests point it at fake agents).
     """
 
-    no_csc: bool = False
-    fault_rate: float | str = 0.0  # a rate, or a mistake profile's name (none, mild, llm)
-    epsilon: float | None = None
+    settings: Settings = field(default_factory=lambda: _settings())
     planner_timeout: float = 30.0
-    csc: str = "embedded"  # a CSC scorer spec (see nesyro.agent.backends.make_scorer)
-    lc: str = "strict"  # the LC mode of the NeSyRo variants (paper | strict | probabilistic)
-    csc_rule: str = "risk"  # how CSC decides (risk | paper), recorded in every trace
-    alpha: float | None = None  # the risk rule's α (None: the calibration's)
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
 
+def _settings(**flags: Any) -> Settings:
+    from nesyro.config import resolve
+
+    return resolve(**flags)
+
+
 class NesyroWorkbench:
-    """The real agents of :mod:`nesyro.agent.build`: one planner and (lazily) one CSC model
-    per process, a writer and an agent per episode."""
+    """The real agents of :mod:`nesyro.agent.build`'s :class:`~nesyro.agent.build.Wiring`:
+    one planner and (lazily) one CSC model per process, a writer and an agent per episode."""
 
     def __init__(self, config: SweepConfig) -> None:
+        from nesyro.agent.build import Wiring
         from nesyro.symbolic.planner import FastDownward
 
         self.config = config
         self.planner = FastDownward(timeout_s=config.planner_timeout)
-        self._csc: dict[str, Any] = {}
-        self._scorer: Any = None
-
-    def _csc_for(self, method: str, env: str) -> Any:
-        """One CSC per environment — its own demonstrations — over one scorer per process."""
-        from nesyro.agent.build import needs_csc
-
-        if self.config.no_csc or not needs_csc(method):
-            return None
-        if env not in self._csc:
-            from nesyro.agent.csc import CommonSenseConfidence
-            from nesyro.agent.demos import DemoRetriever
-
-            demos = DemoRetriever.for_env(env)
-            self._csc[env] = CommonSenseConfidence(self._shared_scorer(), demos)
-        return self._csc[env]
-
-    def _shared_scorer(self) -> Any:
-        if self._scorer is None:
-            if self.config.csc == "embedded":
-                from nesyro.llm.llamacpp_scorer import load_default_scorer
-
-                self._scorer = load_default_scorer()
-            else:  # the paper's CSC-model comparison (Table 6): any other scorer
-                from nesyro.agent.backends import make_scorer
-
-                self._scorer = make_scorer(self.config.csc)
-        return self._scorer
-
-    def _writer(self, seed: int) -> Any:
-        from nesyro.agent.build import default_writer
-
-        return default_writer(self.planner, self.config.fault_rate, seed)
+        self.wiring = Wiring(config.settings, self.planner)
 
     def identity(self, method: str) -> tuple[str, str | None]:
-        from nesyro.agent.build import needs_csc
-
-        if self.config.no_csc or not needs_csc(method):
-            return self._writer(0).name, None
-        scorer = self._shared_scorer()
-        return self._writer(0).name, getattr(scorer, "name", type(scorer).__name__)
+        return self.wiring.identity(method)
 
     def agent(self, key: EpisodeKey) -> Agent:
-        from nesyro.agent.build import make_agent
-        from nesyro.agent.pipeline import NeSyRoConfig
-
-        csc = self._csc_for(key.method, key.env)
+        csc = self.wiring.csc(key.method, key.env)
         if csc is not None:
             csc.calls = 0  # the trace reports this counter as the episode's CSC calls
         self.planner.clear_cache()  # per-episode costs must not depend on what ran before
-        # epsilon None: the episode takes its environment's calibrated ε (episode_epsilon)
-        config = NeSyRoConfig(
-            epsilon=self.config.epsilon, lc=self.config.lc, csc_rule=self.config.csc_rule,
-            alpha=self.config.alpha,
-        )
-        return make_agent(
-            key.method,
-            writer=self._writer(key.seed),
-            planner=self.planner,
-            csc=csc,
-            config=config,
-        )
+        return self.wiring.agent(key.method, key.env, key.seed)
 
     def env(self, name: str) -> Any:
         from nesyro.envs.registry import make
@@ -264,59 +217,37 @@ def run_sweep(
     keys: Sequence[EpisodeKey],
     db_path: str | Path,
     *,
+    settings: Settings | None = None,
     executor: str = "pool",
     workers: int | None = None,
     address: str | None = None,
-    no_csc: bool = False,
-    fault_rate: float | str = 0.0,
-    epsilon: float | None = None,
     progress: bool = True,
     retry_errors: bool = False,
     factory: str | None = None,
-    csc: str = "embedded",
-    lc: str = "strict",
-    csc_rule: str = "risk",
-    alpha: float | None = None,
 ) -> SweepSummary:
     """Run the keys not yet in ``db_path`` and store each result as it arrives.
 
-    ``executor``: ``pool`` (local processes, one per core by default), ``ray`` (``ray.remote``
-    tasks; ``address`` joins a running cluster, else a local instance is started) or
-    ``serial`` (in this process, for debugging). ``retry_errors`` drops stored error rows of
-    these keys first, so they run again. Raises :class:`SweepError` when workers cannot be
-    set up or crash; the rows stored until then stay.
+    ``settings`` (:func:`nesyro.config.resolve`, default: the CLI's defaults) say how every
+    episode is run: the offline writer's mistakes, ε, the LC mode, the CSC rule and α, the CSC
+    scorer (``none``: no CSC). ``executor``: ``pool`` (local processes, one per core by
+    default), ``ray`` (``ray.remote`` tasks; ``address`` joins a running cluster, else a local
+    instance is started) or ``serial`` (in this process, for debugging). ``retry_errors``
+    drops stored error rows of these keys first, so they run again. Raises
+    :class:`SweepError` when workers cannot be set up or crash; the rows stored until then
+    stay.
 
     A row's identity is its key plus the writer and CSC model names; ε and the fault rate are
     not part of it (unless the writer's name records them), so sweep each ε, fault rate or
-    LC mode (``lc``: paper, strict or probabilistic; recorded in every trace) into its own
-    database. ``factory`` replaces the real agents (``"module:callable"``, see
-    :class:`SweepConfig`).
+    LC mode (recorded in every trace) into its own database. ``factory`` replaces the real
+    agents (``"module:callable"``, see :class:`SweepConfig`).
     """
     if executor not in EXECUTORS:
         raise ValueError(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
     from nesyro.offline.profiles import REDEFINED, FaultProfile, parse_faults
 
-    profile = parse_faults(fault_rate)  # a bad rate or profile name fails here, in one line
-    from nesyro.agent.validation import LC_MODES
-
-    if lc not in LC_MODES:
-        raise ValueError(f"unknown LC mode {lc!r}; modes are: {', '.join(LC_MODES)}")
-    from nesyro.agent.calibrate import CSC_RULES
-
-    if csc_rule not in CSC_RULES:
-        raise ValueError(f"unknown CSC rule {csc_rule!r}; rules are: {', '.join(CSC_RULES)}")
-    if alpha is not None and not 0.0 < alpha < 1.0:
-        raise ValueError(f"alpha must be in (0, 1), got {alpha}")
-    config = SweepConfig(
-        no_csc=no_csc,
-        fault_rate=fault_rate if isinstance(fault_rate, str) else float(fault_rate),
-        epsilon=epsilon,
-        csc=csc,
-        lc=lc,
-        csc_rule=csc_rule,
-        alpha=alpha,
-        **({"factory": factory} if factory else {}),
-    )
+    settings = settings if settings is not None else _settings()
+    profile = parse_faults(settings.run.faults)
+    config = SweepConfig(settings, **({"factory": factory} if factory else {}))
     keys = list(dict.fromkeys(keys))
     methods = tuple(dict.fromkeys(k.method for k in keys))
     n_workers = max(1, workers or default_workers())

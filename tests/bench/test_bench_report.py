@@ -15,10 +15,10 @@ import typer
 from typer.testing import CliRunner
 
 from nesyro.agent.trace import EpisodeTrace
-from nesyro.bench.commands import bench_cmd, report_cmd
 from nesyro.bench.report import paper_tables, report
 from nesyro.bench.store import EpisodeResult, Store
 from nesyro.bench.suite import grid
+from nesyro.commands.bench import bench_cmd, report_cmd
 from nesyro.envs.registry import make
 
 METHODS = ("cap", "nesyro", "nesyro-complete")

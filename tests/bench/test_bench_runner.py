@@ -18,6 +18,9 @@ from bench_fakes import BROKEN, FACTORY
 from nesyro.bench.runner import SweepError, run_sweep
 from nesyro.bench.store import Store, comparable
 from nesyro.bench.suite import EpisodeKey, grid
+from nesyro.config import resolve
+
+NO_CSC = resolve(csc="none", faults="0")  # real agents: the offline writer, no mistakes
 
 HERE = Path(__file__).resolve().parent
 
@@ -177,7 +180,7 @@ def _real_keys() -> list[EpisodeKey]:
 @pytest.fixture(scope="module")
 def real_serial(tmp_path_factory: pytest.TempPathFactory) -> list[dict[str, Any]]:
     db = tmp_path_factory.mktemp("real") / "serial.sqlite"
-    summary = run_sweep(_real_keys(), db, executor="serial", no_csc=True, progress=False)
+    summary = run_sweep(_real_keys(), db, executor="serial", settings=NO_CSC, progress=False)
     assert summary.ran == 20
     return _rows(db)
 
@@ -186,7 +189,7 @@ def test_real_episodes_pool_matches_serial(
     tmp_path: Path, real_serial: list[dict[str, Any]]
 ) -> None:
     db = tmp_path / "pool.sqlite"
-    run_sweep(_real_keys(), db, executor="pool", workers=2, no_csc=True, progress=False)
+    run_sweep(_real_keys(), db, executor="pool", workers=2, settings=NO_CSC, progress=False)
     rows = _rows(db)
     assert rows == real_serial
     assert all(r["status"] == "ok" and r["writer"] == "offline" for r in rows), [
@@ -202,7 +205,7 @@ def test_real_episodes_ray_matches_serial(
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         db = tmp_path / "ray.sqlite"
-        summary = run_sweep(_real_keys(), db, executor="ray", no_csc=True, progress=False)
+        summary = run_sweep(_real_keys(), db, executor="ray", settings=NO_CSC, progress=False)
         assert summary.ran == 20
         assert _rows(db) == real_serial
     finally:

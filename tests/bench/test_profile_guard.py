@@ -13,6 +13,7 @@ from bench_fakes import FACTORY
 from nesyro.bench.runner import run_sweep
 from nesyro.bench.store import EpisodeResult, Store, StoreError
 from nesyro.bench.suite import EpisodeKey, grid
+from nesyro.config import resolve
 from nesyro.offline.profiles import LLM, LLM_V1, MILD, REDEFINED
 
 
@@ -22,7 +23,7 @@ def _keys() -> list[EpisodeKey]:
 
 def _sweep(db: Path, faults: str) -> int:
     return run_sweep(_keys(), db, executor="serial", factory=FACTORY, progress=False,
-                     fault_rate=faults).ran  # fmt: skip
+                     settings=resolve(faults=faults)).ran  # fmt: skip
 
 
 def test_the_fingerprint_follows_the_rates_not_the_name_or_the_doc() -> None:

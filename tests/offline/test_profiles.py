@@ -104,7 +104,7 @@ def test_bench_refuses_a_bad_profile_in_one_line(tmp_path: Path) -> None:
     import typer
     from typer.testing import CliRunner
 
-    from nesyro.bench.commands import bench_cmd
+    from nesyro.commands.bench import bench_cmd
 
     app = typer.Typer()
     app.command("bench")(bench_cmd)

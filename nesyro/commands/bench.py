@@ -9,32 +9,33 @@ from __future__ import annotations
 from typing import Annotated
 
 import typer
-from rich.console import Console
-from rich.markup import escape
 
 from nesyro.bench.runner import EXECUTORS, SweepError
-from nesyro.offline.profiles import FAULTS_HELP
+from nesyro.commands.common import (
+    LC,
+    Alpha,
+    Config,
+    CSCModel,
+    CSCRule,
+    Env,
+    Faults,
+    NoCSC,
+    Noise,
+    err,
+    fail,
+    method_ids,
+    settings_of,
+)
+from nesyro.commands.common import out as stdout  # report_cmd has an option named out
 
-stdout = Console()
-err = Console(stderr=True, soft_wrap=True)
-
-
-def _fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False)  # text, not markup
-    raise typer.Exit(2)
-
-
-def _method_ids() -> str:
-    from nesyro.agent.methods import METHODS
-
-    return ", ".join(METHODS.ids())
+__all__ = ["bench_cmd", "report_cmd"]
 
 
 def bench_cmd(
-    env: Annotated[str, typer.Option(help="environment name (see `nesyro envs`)")] = "tabletop",
+    env: Env = "tabletop",
     methods: Annotated[
         str,
-        typer.Option(help=f"comma-separated method ids ({_method_ids()}), or 'all'"),
+        typer.Option(help=f"comma-separated method ids ({method_ids()}), or 'all'"),
     ] = "all",
     levels: Annotated[
         str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")
@@ -57,43 +58,17 @@ def bench_cmd(
     workers: Annotated[
         int | None, typer.Option(help="worker processes (default: one per core)")
     ] = None,
-    no_csc: Annotated[bool, typer.Option("--no-csc", help="skip the CSC language model")] = False,
-    csc_model: Annotated[
-        str,
-        typer.Option(
-            "--csc",
-            help="CSC scorer: embedded, llamacpp:PATH.gguf, hf:NAME, ... "
-            "(sweep several into one database and report --by csc_model)",
-        ),
-    ] = "embedded",
-    faults: Annotated[
-        str,
-        typer.Option(help=FAULTS_HELP),
-    ] = "llm",
+    no_csc: NoCSC = False,
+    csc_model: CSCModel = None,
+    faults: Faults = None,
     tasks: Annotated[
         str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
     ] = None,
-    noise: Annotated[float, typer.Option(help="actuation noise probability")] = 0.0,
-    lc: Annotated[
-        str,
-        typer.Option(
-            "--lc",
-            help="LC mode of the NeSyRo variants: paper, strict or probabilistic "
-            "(one database per mode)",
-        ),
-    ] = "strict",
-    csc_rule: Annotated[
-        str,
-        typer.Option(
-            "--csc-rule",
-            help="how CSC decides: risk (per-episode risk control, no veto on calls that "
-            "cannot harm) or paper (the paper's per-call ε); one database per rule",
-        ),
-    ] = "risk",
-    alpha: Annotated[
-        float | None,
-        typer.Option(help="the risk rule's α (default: the environment's calibrated one)"),
-    ] = None,
+    noise: Noise = 0.0,
+    lc: LC = None,
+    csc_rule: CSCRule = None,
+    alpha: Alpha = None,
+    config: Config = None,
     retry_errors: Annotated[
         bool, typer.Option("--retry-errors", help="run stored error episodes again")
     ] = False,
@@ -104,41 +79,20 @@ def bench_cmd(
     from nesyro.bench.suite import grid, parse_methods, parse_seeds
 
     if executor not in EXECUTORS:
-        _fail(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
+        fail(f"unknown executor {executor!r}; choose one of: {', '.join(EXECUTORS)}")
     if workers is not None and workers < 1:
-        _fail(f"--workers must be at least 1, got {workers}")
-    try:
-        from nesyro.offline.profiles import parse_faults
-
-        parse_faults(faults)
-    except ValueError as e:
-        _fail(str(e))
+        fail(f"--workers must be at least 1, got {workers}")
     if not 0.0 <= noise < 1.0:
-        _fail(f"--noise must be in [0, 1), got {noise}")
+        fail(f"--noise must be in [0, 1), got {noise}")
+    settings = settings_of(config, no_csc, csc=csc_model, faults=faults, lc=lc,
+                           csc_rule=csc_rule, alpha=alpha)
     try:
         chosen = parse_seeds(seeds) if seeds is not None else None
         keys = grid(env, parse_methods(methods), levels, trials, tasks, noise, chosen)
-    except ValueError as e:
-        _fail(str(e))
-        return
-    try:
-        summary = run_sweep(
-            keys,
-            db,
-            executor=executor,
-            workers=workers,
-            address=address,
-            no_csc=no_csc,
-            fault_rate=faults,
-            retry_errors=retry_errors,
-            csc=csc_model,
-            lc=lc,
-            csc_rule=csc_rule,
-            alpha=alpha,
-        )
+        summary = run_sweep(keys, db, settings=settings, executor=executor, workers=workers,
+                            address=address, retry_errors=retry_errors)
     except (StoreError, SweepError, ValueError) as e:
-        _fail(str(e))
-        return
+        fail(str(e))
     stdout.print(
         f"{summary.ran} episodes run, {summary.skipped} already in {db}, "
         f"{summary.errors} errors; {summary.seconds:.1f} s "
@@ -168,8 +122,7 @@ def report_cmd(
     try:
         result = report(dbs, out, by)
     except (StoreError, ValueError) as e:
-        _fail(str(e))
-        return
+        fail(str(e))
     stdout.print(f"{result.episodes} episodes → {result.markdown}, {result.latex}")
     for p in result.plots:
         stdout.print(f"  {p}")

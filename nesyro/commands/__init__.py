@@ -1,0 +1,2 @@
+"""The command line's commands, one module each; :mod:`nesyro.cli` names them. The top layer:
+nothing in the package imports these modules but the CLI."""
