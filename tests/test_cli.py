@@ -135,7 +135,8 @@ def test_calibrate_writes_epsilon_and_lambda_and_says_when_alpha_cannot_be_met(
 
 @pytest.mark.parametrize(
     ("args", "needle"),
-    [(("--csc-rule", "vibes"), "unknown CSC rule"), (("--alpha", "2"), "--alpha: alpha must be in")],
+    [(("--csc-rule", "vibes"), "unknown CSC rule"),
+     (("--alpha", "2"), "--alpha: alpha must be in")],
 )
 def test_bad_csc_rule_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> None:
     res = run("run", *args)

@@ -41,3 +41,26 @@ def test_the_documented_demonstration_format_is_what_the_reader_reads() -> None:
     del bad["note"]
     with pytest.raises(ValueError, match="lacks field"):
         Demo.from_json(bad)
+
+
+def test_new_domain_pages_pddl_and_annotations_are_the_warehouses_own() -> None:
+    """The PDDL and TOML that docs/new-domain.md shows are quoted from the warehouse's files,
+    not a version of them that could drift."""
+    import tomllib
+
+    doc = (README.parent / "docs" / "new-domain.md").read_text(encoding="utf-8")
+    here = README.parent / "nesyro" / "domains" / "warehouse"
+    pddl = {ln.strip() for ln in (here / "domain.pddl").read_text(encoding="utf-8").splitlines()}
+    (lisp,) = re.findall(r"```lisp\n(.*?)```", doc, re.DOTALL)
+    assert all(ln.strip() in pddl for ln in lisp.splitlines() if ln.strip())
+    shipped = tomllib.loads((here / "annotations.toml").read_text(encoding="utf-8"))
+    toml = next(b for b in re.findall(r"```toml\n(.*?)```", doc, re.DOTALL) if "[actions." in b)
+
+    def within(part: object, whole: object) -> bool:
+        if isinstance(part, dict) and isinstance(whole, dict):
+            return all(k in whole and within(v, whole[k]) for k, v in part.items())
+        if isinstance(part, list) and isinstance(whole, list):
+            return all(any(within(p, w) for w in whole) for p in part)
+        return part == whole
+
+    assert within(tomllib.loads(toml), shipped)

@@ -108,3 +108,9 @@ def lit(text: str) -> Lit:
         positive, text = False, text[4:]
     atom = Atom.parse(text)
     return Lit(atom.predicate, atom.args, positive)
+
+
+def lits(*texts: str) -> tuple[Lit, ...]:
+    """Several :func:`lit` at once, the way a skill's ``pre``/``effects`` are written:
+    ``lits("holding(?o)", "not hand_empty()")``."""
+    return tuple(lit(t) for t in texts)

@@ -212,3 +212,22 @@ def test_without_its_entry_point_line_nesyro_envs_does_not_list_it(tmp_path: Pat
     )
     listed = json.loads(out.stdout)
     assert "tabletop" in listed and "warehouse" not in listed, out.stderr
+
+
+def test_the_warehouse_is_written_once_in_pddl_and_its_annotations() -> None:
+    """Its skills are not a Python table beside the household's: ``domain.py`` reads them from
+    ``domain.pddl`` + ``annotations.toml``, and writing the domain back out (``nesyro
+    export-pddl``) gives those files again, so the pair is the whole definition."""
+    from nesyro.domains.pddl_io import to_annotations, to_pddl
+    from nesyro.domains.warehouse.domain import DOMAIN
+
+    assert to_pddl(DOMAIN) == (PACKAGE / "domain.pddl").read_text(encoding="utf-8")
+    assert to_annotations(DOMAIN) == (PACKAGE / "annotations.toml").read_text(encoding="utf-8")
+    source = (PACKAGE / "domain.py").read_text(encoding="utf-8")
+    assert "Skill(" not in source and "TypeDef(" not in source
+    probes = {s.name for s in DOMAIN.skills if s.probe_safe}
+    assert probes == {"switch_on_lights", "scan", "check_gate", "peek_in"}
+    assert [h.message for s in DOMAIN.skills for h in s.hazards] == [
+        "forced a padlocked gate and jammed it",
+        "shipped back a parcel that holds no recalled bolts",
+    ]

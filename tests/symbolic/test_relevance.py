@@ -9,7 +9,7 @@ import pytest
 from nesyro.agent.build import default_writer, make_agent
 from nesyro.agent.pipeline import NeSyRoConfig
 from nesyro.domains.household.scale import composition
-from nesyro.domains.household.tabletop import ONE_DRAWER, TOMATOES
+from nesyro.domains.household.tasks import ONE_DRAWER, TOMATOES
 from nesyro.envs.base import Level
 from nesyro.envs.checker import check_env
 from nesyro.envs.registry import make, names

@@ -17,15 +17,14 @@ failure.
 from __future__ import annotations
 
 from nesyro.offline.lexicon import Lexicon, register_lexicon
-from nesyro.symbolic.atoms import Lit, Obj, lit
+from nesyro.symbolic.atoms import Obj, lit, lits
 from nesyro.symbolic.domain import Conventions, Domain, Hazard, Predicate, Skill, TypeDef
 
 #: MiniGrid's colours, in its own order (``minigrid.core.constants.COLOR_NAMES``).
 COLOURS = ("red", "green", "blue", "purple", "yellow", "grey")
 
 
-def L(*texts: str) -> tuple[Lit, ...]:
-    return tuple(lit(t) for t in texts)
+L = lits  # pre/effects written as text
 
 
 TYPES = (

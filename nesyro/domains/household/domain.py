@@ -9,7 +9,7 @@ generated from it.
 from __future__ import annotations
 
 from nesyro.envs.world import SensingNoise, UndocumentedHazard
-from nesyro.symbolic.atoms import Atom, GLit, Lit, Obj, lit
+from nesyro.symbolic.atoms import Atom, GLit, Obj, lit, lits
 from nesyro.symbolic.domain import (
     Conventions,
     Domain,
@@ -20,9 +20,7 @@ from nesyro.symbolic.domain import (
     TypeDef,
 )
 
-
-def L(*texts: str) -> tuple[Lit, ...]:
-    return tuple(lit(t) for t in texts)
+L = lits  # pre/effects written as text
 
 
 TYPES = (

@@ -13,7 +13,13 @@ from nesyro.domains.household.domain import (
 )
 from nesyro.domains.household.essentials import KINDS
 from nesyro.domains.household.layout import Layout, build_world
-from nesyro.domains.household.tabletop import ONE_DIE, ONE_DRAWER, TWO_DICE, TWO_DRAWERS
+from nesyro.domains.household.tasks import (
+    ONE_DIE,
+    OPEN_A_DRAWER,
+    OPEN_A_DRAWER_IN_THE_DARK,
+    OPEN_TWO_DRAWERS,
+    TWO_DICE,
+)
 from nesyro.envs.base import Task
 from nesyro.envs.symbolic_env import Scene
 from nesyro.envs.world import WorldModel
@@ -48,22 +54,8 @@ TASKS = (
         ("identity:die",),
         probe_target="dice identity",
     ),
-    Task(
-        "interaction-one",
-        "Object Interaction",
-        "Open a drawer",
-        (ONE_DRAWER,),
-        ("locks",),
-        probe_target="drawer locked/unlocked state",
-    ),
-    Task(
-        "interaction-two",
-        "Object Interaction",
-        "Open two drawers",
-        (TWO_DRAWERS,),
-        ("locks",),
-        probe_target="drawer locked/unlocked state",
-    ),
+    OPEN_A_DRAWER,
+    OPEN_TWO_DRAWERS,
     Task(
         "auxiliary-die",
         "Auxiliary Manipulation",
@@ -73,15 +65,7 @@ TASKS = (
         forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
-    Task(
-        "auxiliary-drawer",
-        "Auxiliary Manipulation",
-        "Open a drawer in a dark room",
-        (ONE_DRAWER,),
-        ("light", "locks"),
-        forced=(DARK,),
-        probe_target="light (turn it on to see)",
-    ),
+    OPEN_A_DRAWER_IN_THE_DARK,
     Task(
         "longhorizon-place",
         "Long-Horizon",

@@ -7,10 +7,18 @@ from functools import partial
 from nesyro.domains.household.domain import DARK, DARK_GRASP, DOMAIN, SENSING_NOISE
 from nesyro.domains.household.essentials import KINDS
 from nesyro.domains.household.layout import Layout, build_world
+from nesyro.domains.household.tasks import (
+    ONE_DIE,
+    OPEN_A_DRAWER,
+    OPEN_A_DRAWER_IN_THE_DARK,
+    OPEN_TWO_DRAWERS,
+    TOMATOES,
+    TRASH,
+    TWO_DICE,
+)
 from nesyro.envs.base import Task
 from nesyro.envs.symbolic_env import Scene
 from nesyro.envs.world import WorldModel
-from nesyro.symbolic.goals import Subgoal
 
 LAYOUT = Layout(
     lookalikes=(
@@ -24,13 +32,6 @@ LAYOUT = Layout(
     bin="bin",
     switch="lamp_switch",
 )
-
-TOMATOES = Subgoal("at", "item", 2, "tomato", "plate", "two tomatoes are on the plate")
-TRASH = Subgoal("in_bin", "item", 1, "trash", "bin", "the trash is in the bin")
-ONE_DRAWER = Subgoal("drawer_open", "drawer", 1, text="a drawer is open")
-TWO_DRAWERS = Subgoal("drawer_open", "drawer", 2, text="two drawers are open")
-ONE_DIE = Subgoal("in_drawer", "item", 1, "die", "drawer", "a die is in a drawer")
-TWO_DICE = Subgoal("in_drawer", "item", 2, "die", "drawer", "two dice are in drawers")
 
 TASKS = (
     Task(
@@ -49,22 +50,8 @@ TASKS = (
         ("identity:trash",),
         probe_target="trash identity",
     ),
-    Task(
-        "interaction-one",
-        "Object Interaction",
-        "Open a drawer",
-        (ONE_DRAWER,),
-        ("locks",),
-        probe_target="drawer locked/unlocked state",
-    ),
-    Task(
-        "interaction-two",
-        "Object Interaction",
-        "Open two drawers",
-        (TWO_DRAWERS,),
-        ("locks",),
-        probe_target="drawer locked/unlocked state",
-    ),
+    OPEN_A_DRAWER,
+    OPEN_TWO_DRAWERS,
     Task(
         "auxiliary-tomatoes",
         "Auxiliary Manipulation",
@@ -74,15 +61,7 @@ TASKS = (
         forced=(DARK,),
         probe_target="light (turn it on to see)",
     ),
-    Task(
-        "auxiliary-drawer",
-        "Auxiliary Manipulation",
-        "Open a drawer in a dark room",
-        (ONE_DRAWER,),
-        ("light", "locks"),
-        forced=(DARK,),
-        probe_target="light (turn it on to see)",
-    ),
+    OPEN_A_DRAWER_IN_THE_DARK,
     Task(
         "longhorizon-die",
         "Long-Horizon",

@@ -37,7 +37,7 @@ the categories at reset).
 from __future__ import annotations
 
 from nesyro.offline.lexicon import Lexicon, register_lexicon
-from nesyro.symbolic.atoms import Lit, lit
+from nesyro.symbolic.atoms import lit, lits
 from nesyro.symbolic.domain import (
     Conventions,
     Domain,
@@ -48,9 +48,7 @@ from nesyro.symbolic.domain import (
     TypeDef,
 )
 
-
-def L(*texts: str) -> tuple[Lit, ...]:
-    return tuple(lit(t) for t in texts)
+L = lits  # pre/effects written as text
 
 
 TYPES = (
