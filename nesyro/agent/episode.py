@@ -31,6 +31,7 @@ from nesyro.agent.trace import (
     PolicyStatus,
 )
 from nesyro.envs.base import Environment, Level
+from nesyro.envs.wrappers import with_noise
 from nesyro.llm.prompts import render
 from nesyro.policy.parse import calls_to_code
 from nesyro.policy.writer import (
@@ -126,7 +127,8 @@ class EpisodeContext:
             raise ValueError("an episode needs a task, an instruction, or both")
         if isinstance(writer, EpisodicWriter):
             writer.start_episode()
-        options: dict[str, Any] = {"level": level, "noise": noise}
+        env = with_noise(env, noise)  # actuation noise wraps the env (0: the env itself)
+        options: dict[str, Any] = {"level": level}
         if task is not None:
             options["task"] = task
         obs, task_text, info = env.reset(seed, options)

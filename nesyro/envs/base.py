@@ -160,6 +160,14 @@ class EnvWrapper:
         return getattr(self.env, name)
 
     @property
+    def unwrapped(self) -> Environment:
+        """The innermost environment, every wrapper peeled off (as Gymnasium's)."""
+        env = self.env
+        while isinstance(env, EnvWrapper):
+            env = env.env
+        return env
+
+    @property
     def name(self) -> str:
         return self.env.name
 
@@ -251,3 +259,12 @@ class RecordEpisodes(EnvWrapper):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def check_no_noise_option(options: Mapping[str, Any]) -> None:
+    """Refuse the old ``noise`` reset option in one line that says what replaced it."""
+    if options.get("noise"):
+        raise ValueError(
+            "actuation noise is a wrapper, not a reset option: "
+            "nesyro.envs.wrappers.ActuationNoise(env, p) (an agent's noise= wraps for you)"
+        )

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
-from nesyro.envs.base import EssentialObs, Level, Task
+from nesyro.envs.base import EssentialObs, Level, Task, check_no_noise_option
 from nesyro.envs.world import WorldModel
 from nesyro.symbolic.atoms import Atom, GLit, Obj
 from nesyro.symbolic.belief import Belief, Observation
@@ -179,8 +179,6 @@ class SymbolicEnv:
         self._state: frozenset[Atom] = frozenset()
         self._ia = 0
         self._ia_undocumented = 0
-        self._noise = 0.0
-        self._noise_rng = random.Random(0)
         self._sensing_rng = random.Random(0)
         self._sensing = scene.world
         self.trajectory: list[tuple[SkillCall, Observation]] = []
@@ -220,9 +218,7 @@ class SymbolicEnv:
         task = task if isinstance(task, Task) else self.task(str(task))
         level = options.get("level", Level.COMPLETE)
         level = level if isinstance(level, Level) else Level.parse(str(level))
-        self._noise = float(options.get("noise", 0.0))
-        if not 0.0 <= self._noise < 1.0:
-            raise ValueError(f"noise must be a probability in [0, 1), got {self._noise}")
+        check_no_noise_option(options)
         # options "undocumented" / "sensing_noise" (default True) switch the world's extras
         # off: an ablation where the world equals the robot's model.
         world_model = self.scene.world
@@ -237,7 +233,6 @@ class SymbolicEnv:
             world = replace(world, state=force(world.state, task.forced))
         self._world, self._task, self._state = world, task, world.state
         self._ia = self._ia_undocumented = 0
-        self._noise_rng = random.Random(f"{self._draws}:{task.id}:{seed}:noise")
         self._sensing_rng = random.Random(f"{self._draws}:{task.id}:{seed}:sensing")
         self.trajectory = []
         self._essentials = essential_observations(self.scene, task, world)
@@ -251,7 +246,7 @@ class SymbolicEnv:
             "task_type": task.type,
             "level": level.value,
             "seed": seed,
-            "noise": self._noise,
+            "noise": 0.0,  # ActuationNoise says its own
             "undocumented_hazards": [
                 f"{h.skill}: {h.message}" for h in world_model.hazards
             ],
@@ -279,16 +274,6 @@ class SymbolicEnv:
         except DomainError as e:
             raise InvalidCall(str(e)) from None
         before = self._state
-        if self._noise and not ground.skill.is_sensing and self._noise_rng.random() < self._noise:
-            obs = self._observation(
-                frozenset(),
-                frozenset(),
-                f"{ground} failed: actuation error, nothing changed",
-                call,
-                False,
-            )
-            self.trajectory.append((call, obs))
-            return obs, {"success": False, "hazard": None, "noise": True}
         out = self.world_domain.apply(before, real)
         self._state = out.state
         if out.hazard:

@@ -8,6 +8,7 @@ from nesyro.envs.base import Level
 from nesyro.envs.checker import world_domain
 from nesyro.envs.registry import make
 from nesyro.envs.symbolic_env import InvalidCall
+from nesyro.envs.wrappers import ActuationNoise
 from nesyro.symbolic.atoms import Atom
 from nesyro.symbolic.belief import Belief, Truth
 from nesyro.symbolic.calls import SkillCall
@@ -170,8 +171,8 @@ def test_sensing_reveals_hidden_atoms() -> None:
 def test_actuation_noise_is_seeded_and_leaves_state_unchanged() -> None:
     outcomes = []
     for _ in range(2):
-        env = make("tabletop")
-        env.reset(0, {"task": "relocation-tomatoes", "noise": 0.5})
+        env = ActuationNoise(make("tabletop"), 0.5)
+        env.reset(0, {"task": "relocation-tomatoes"})
         run = []
         for _ in range(20):
             before = env.state
@@ -184,9 +185,11 @@ def test_actuation_noise_is_seeded_and_leaves_state_unchanged() -> None:
                 env.step(SkillCall("place", ("tomato_1", "table")))
         outcomes.append(run)
     assert outcomes[0] == outcomes[1] and any(outcomes[0]) and not all(outcomes[0])
-    env = make("tabletop")
-    _, _, info = env.reset(0, {"task": "relocation-tomatoes", "noise": 0.25})
-    assert info["noise"] == 0.25
+    env = ActuationNoise(make("tabletop"), 0.25)
+    _, _, info = env.reset(0, {"task": "relocation-tomatoes"})
+    assert info["noise"] == 0.25 and env.unwrapped.name == "tabletop"
+    with pytest.raises(ValueError, match="noise must be a probability"):
+        ActuationNoise(make("tabletop"), 1.5)
 
 
 @pytest.mark.parametrize(
@@ -194,7 +197,7 @@ def test_actuation_noise_is_seeded_and_leaves_state_unchanged() -> None:
     [
         ({"task": "fly to mars"}, "unknown task"),
         ({"level": "medium"}, "unknown observability"),
-        ({"noise": 1.5}, "noise must be"),
+        ({"noise": 0.5}, "a wrapper, not a reset option"),
     ],
 )
 def test_bad_reset_options_are_named(options: dict, match: str) -> None:

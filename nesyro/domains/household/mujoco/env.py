@@ -82,8 +82,6 @@ class MujocoTabletopEnv:
         self._task: Task | None = None
         self._ia = 0
         self._ia_undocumented = 0
-        self._noise = 0.0
-        self._noise_rng = random.Random(0)
         self._visible = frozenset(p.name for p in self.domain.predicates if not p.hidden)
         self.trajectory: list[tuple[SkillCall, Observation]] = []
         self.record_every_s = record_every_s
@@ -143,8 +141,6 @@ class MujocoTabletopEnv:
             )
         self._objects, self._state, self._task, self._ia = self._twin.objects, measured, task, 0
         self._ia_undocumented = 0
-        self._noise = float(info.get("noise", 0.0))
-        self._noise_rng = random.Random(f"{self.name}:{task.id}:{seed}:noise")
         self.trajectory, self.stats = [], []
         if self._session is not None:
             self.recorder = self._session.recorder
@@ -172,19 +168,14 @@ class MujocoTabletopEnv:
         before = phys.atoms()
         wall0, sim0 = time.perf_counter(), phys.ctl.sim_time
         events0 = len(phys.events)
-        if self._noise and not ground.skill.is_sensing and self._noise_rng.random() < self._noise:
-            out = Outcome(False, f"{ground} failed: actuation error, nothing changed")
-            noisy = True
-        else:
+        if self.recorder is not None:
+            self.recorder.caption = f"{len(self.trajectory) + 1}. {call}"
+            phys.ctl.monitors.append(self.recorder.tick)
+        try:
+            out = self._skills.run(call.skill, tuple(call.args))
+        finally:
             if self.recorder is not None:
-                self.recorder.caption = f"{len(self.trajectory) + 1}. {call}"
-                phys.ctl.monitors.append(self.recorder.tick)
-            try:
-                out = self._skills.run(call.skill, tuple(call.args))
-            finally:
-                if self.recorder is not None:
-                    phys.ctl.monitors.remove(self.recorder.tick)
-            noisy = False
+                phys.ctl.monitors.remove(self.recorder.tick)
         after = phys.atoms()
         self._state = after
         if out.hazard:
@@ -214,7 +205,7 @@ class MujocoTabletopEnv:
         self.trajectory.append((call, obs))
         world = self._twin.world_domain
         expected = world.apply(before, world.ground(call.skill, call.args, self._objects))
-        agrees = noisy or (expected.state == after and expected.success == out.success)
+        agrees = expected.state == after and expected.success == out.success
         stat = {
             "skill": call.skill,
             "call": str(call),
@@ -228,7 +219,7 @@ class MujocoTabletopEnv:
         info = {
             "success": out.success,
             "hazard": out.hazard,
-            "noise": noisy,
+            "noise": False,
             "sim_s": round(stat["sim_s"], 3),
             "wall_s": round(stat["wall_s"], 3),
             "agrees_with_model": agrees,
