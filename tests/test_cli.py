@@ -324,3 +324,30 @@ def test_envs_prints_an_unavailable_envs_install_hint_whole(
     assert 'tabletop — unavailable: needs an extra: pip install "nesyro[minigrid]"' in text
     assert not [ln for ln in text.splitlines() if ln.startswith("tabletop (")]  # no table
     assert "realworld (household)" in text and "Long-Horizon" in text
+
+
+def test_calibrate_without_a_csc_model_says_that_no_calibration_is_needed(
+    tmp_path: Path,
+) -> None:
+    """Only CSC has thresholds: asked to calibrate with no CSC model, the command says so in
+    one line (and writes nothing), and a run without CSC goes ahead uncalibrated."""
+    out = tmp_path / "eps.json"
+    res = run("calibrate", "--env", "tabletop", "--csc", "none", "--output", str(out))
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "a run without CSC needs no calibration" in res.stderr and not out.exists()
+    ok = run("run", "--env", "tabletop", "--task", "interaction-one", "--level", "complete",
+             "--no-csc", "--quiet", "--no-episode")
+    assert ok.returncode == 0, ok.stderr[-400:]
+
+
+def test_one_settings_file_drives_bench_like_run(tmp_path: Path) -> None:
+    """``--config`` is read by bench as by run: a bad value in the file is one line naming the
+    file and the key, before any episode runs."""
+    cfg = tmp_path / "nesyro.toml"
+    cfg.write_text('[run]\nlc = "sloppy"\n', encoding="utf-8")
+    for cmd in (("bench", "--methods", "cap", "--trials", "1", "--db", str(tmp_path / "r.db")),
+                ("run",)):
+        res = run(*cmd, "--config", str(cfg))
+        assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+        assert f"{cfg}: run.lc: unknown LC mode 'sloppy'" in res.stderr
+    assert not (tmp_path / "r.db").exists()
