@@ -302,11 +302,11 @@ def calibrate_on_episodes(
 ) -> Calibration:
     """ε from the calls validation itself meets: NeSyRo runs whole episodes on calibration
     seeds with ε = 0 (CSC scores every call, refuses none: ``agent_for`` builds its agents
-    with ``NeSyRoConfig(epsilon=0.0, score_unrefusable=True)``), and every call LC grounds is
-    scored where the writer put it — in π_main or in a probe, before or after looking — then
-    executed; those that succeed in the world without harm are the successful groundings ε is
-    fitted on (the paper's "probes under varied initial conditions"), those that fail or harm
-    are left out.
+    with ``NeSyRoConfig(epsilon=0.0, score_unrefusable=True, score_at_zero=True)``), and every
+    call LC grounds is scored where the writer put it — in π_main or in a probe, before or after
+    looking — then executed; those that succeed in the world without harm are the successful
+    groundings ε is fitted on (the paper's "probes under varied initial conditions"), those that
+    fail or harm are left out.
 
     Why beside :func:`calibrate`: a walk scores the first grounded call of each skill at each
     state of an optimal plan, which is not the distribution validation sees. On BabyAI

@@ -30,6 +30,11 @@ class NeSyRoConfig:
     #: or probe-safe skill, any call of a probe), so its score could only be a note: by
     #: default it is not computed. True scores them too (calibration on episodes reads them).
     score_unrefusable: bool = False
+    #: At threshold 0 (ε 0, or a risk λ of 0: the calibration met no harm a threshold could
+    #: stop) no score is below it, so CSC cannot refuse and by default is not computed: the
+    #: decisions are the same, the model's time is saved. True scores anyway (calibration runs
+    #: at ε = 0 to read the scores).
+    score_at_zero: bool = False
     #: LC mode: "paper" (preconditions known + a plan), "strict" (also every documented hazard
     #: known not to fire) or "probabilistic" (a probability under the domain's priors).
     lc: str = "strict"

@@ -551,8 +551,11 @@ class NeSyRo:
         may_refuse = self.config.csc_rule != "risk" or csc_may_refuse(
             domain, call.skill, node.depth > 0
         )
-        if self.csc is not None and (lc_gate != 0 or self.config.score_when_lc_fails) and (
-            may_refuse or self.config.score_unrefusable
+        if (
+            self.csc is not None
+            and (lc_gate != 0 or self.config.score_when_lc_fails)
+            and (may_refuse or self.config.score_unrefusable)
+            and (eps > 0 or self.config.score_at_zero)
         ):
             with run.trace.costs.timed("csc"):
                 # what the scene says of objects goes along only where it says something, so a

@@ -182,7 +182,7 @@ def _calibrate_epsilon(
             return calibrate_on_episodes(
                 environment,
                 lambda seed: wiring.agent("nesyro", name, seed, epsilon=0.0,
-                                          score_unrefusable=True),
+                                          score_unrefusable=True, score_at_zero=True),
                 csc.name, csc.method, probes, walk_levels,
                 progress=lambda msg: status.update(f"scored {msg}"),
             )
@@ -204,7 +204,8 @@ def _calibrate_risk(
     with err.status("running risk-calibration episodes …") as status:
         return calibrate_risk(
             environment,
-            lambda seed: wiring.agent("nesyro", name, seed, epsilon=0.0, csc_rule="risk"),
+            lambda seed: wiring.agent("nesyro", name, seed, epsilon=0.0, csc_rule="risk",
+                                      score_at_zero=True),
             alpha, risk_episodes, tuple(Level),
             progress=lambda msg: status.update(f"episode {msg}"),
             scales=skill_scales(data.get("scores") or {}),

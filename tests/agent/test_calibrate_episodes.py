@@ -83,7 +83,8 @@ def test_episodes_score_the_probes_calls_and_fit_epsilon_on_what_succeeded(fd) -
 
     def agent_for(seed: int):
         agent = make_agent("nesyro", writer=default_writer(fd, 0.0, seed), planner=fd,
-                           csc=judge, config=NeSyRoConfig(epsilon=0.0, score_unrefusable=True))
+                           csc=judge, config=NeSyRoConfig(epsilon=0.0, score_unrefusable=True,
+                                                              score_at_zero=True))
         run = agent.run
 
         def keep(*a, **k):

@@ -217,3 +217,33 @@ def test_scores_are_read_relative_to_their_skills_usual_level() -> None:
         SkillValidation(0, "open_drawer(drawer_top)", 0.3, 1, "grounded", 0.3, 0.0, True, ""))
     root.executed.append(ExecutedStep("open_drawer(drawer_top)", True, "spilled", "", False))
     assert episode_risk(make("tabletop").domain, root, scales) == (0.5, 0.5)
+
+
+def test_at_threshold_zero_csc_is_not_asked_and_decides_nothing(fd: FastDownward) -> None:
+    """ε 0 (a risk λ of 0 alike) refuses no call whatever CSC says, so the model is not run:
+    the same decisions, no CSC calls — unless calibration asks for the scores."""
+    from nesyro.agent.build import make_agent
+    from nesyro.agent.pipeline import NeSyRoConfig
+    from nesyro.envs.registry import make
+    from nesyro.offline.writer import OfflineWriter
+
+    class Counting:
+        name, method, retriever, calls = "counting", "verdict", None, 0
+
+        def judge(self, *args: object, **kw: object):  # type: ignore[no-untyped-def]
+            self.calls += 1
+            from nesyro.agent.csc import CSCResult
+
+            return CSCResult(0.0, (), (), 0.0)  # the lowest score there is
+
+    traces = {}
+    for at_zero in (False, True):
+        csc = Counting()
+        agent = make_agent("nesyro", writer=OfflineWriter(fd), planner=fd, csc=csc,  # type: ignore[arg-type]
+                           config=NeSyRoConfig(epsilon=0.0, score_at_zero=at_zero))
+        traces[at_zero] = (agent.run(make("tabletop"), "interaction-one", "high", 3), csc.calls)
+    (skipped, n0), (scored, n1) = traces[False], traces[True]
+    assert n0 == 0 and n1 > 0 and skipped.costs.csc_calls == 0
+    assert skipped.success == scored.success
+    calls = [[s.call for s in t.trajectory] for t in (skipped, scored)]
+    assert calls[0] == calls[1]
