@@ -64,3 +64,15 @@ def test_new_domain_pages_pddl_and_annotations_are_the_warehouses_own() -> None:
         return part == whole
 
     assert within(tomllib.loads(toml), shipped)
+
+
+def test_the_settings_example_in_docs_llm_runs() -> None:
+    """docs/llm.md builds a run from one Settings in Python: it runs, and the settings it
+    names (the LC mode, the writer's mistakes) are the ones the episode ran with."""
+    pytest.importorskip("llama_cpp")
+    doc = (README.parent / "docs" / "llm.md").read_text(encoding="utf-8")
+    (block,) = [b for b in re.findall(r"```python\n(.*?)```", doc, re.DOTALL) if "Wiring(" in b]
+    done = subprocess.run([sys.executable, "-c", block], capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[:2] == ["paper", "offline+mild"]
