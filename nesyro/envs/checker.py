@@ -32,11 +32,14 @@ def check_env(
     seeds: Sequence[int] = (0, 1, 2),
     levels: Sequence[Level] = tuple(Level),
     absent_ok: Sequence[str] = (),
-) -> None:
+) -> tuple[str, ...]:
     """Run every conformance check; ``solve(domain, problem)`` returns a plan or ``None``.
 
     ``absent_ok``: types the first task's scene may lack (a one-room grid has no door); a skill
-    needing one it lacks is not stepped, since it cannot be called there."""
+    needing one it lacks is not stepped, since it cannot be called there.
+
+    Returns notes that are not errors but may not be what the author meant: a hidden predicate
+    that no task's essential observations cover is seen at every level (:func:`never_hidden`)."""
     missing = [m for m in _PROTOCOL if not hasattr(type(env), m)]
     if missing:
         raise EnvCheckError(
@@ -54,6 +57,23 @@ def check_env(
                 _check_reveals(env, task.id, lv, seed, where)
         _check_reachable(env, task.id, seeds, solve)
     _check_skills(env, tasks[0].id, absent_ok)
+    return tuple(
+        f"{env.name}: hidden predicate {p!r} is never hidden — no task lists an essential "
+        "observation of it, so the robot sees it at every level (name it in a task's "
+        "essentials to hide it, or keep it: hidden=True still shapes prompts, priors and probes)"
+        for p in never_hidden(env, seeds)
+    )
+
+
+def never_hidden(env: Environment, seeds: Sequence[int] = (0,)) -> tuple[str, ...]:
+    """The domain's hidden predicates that no task's essential observations cover: an
+    observability level hides only essentials, so these are seen at every level."""
+    covered: set[str] = set()
+    for task in env.tasks():
+        for seed in seeds:
+            _reset(env, task.id, Level.COMPLETE, seed)
+            covered |= {a.predicate for e in env.essentials for a in e.atoms}
+    return tuple(p.name for p in env.domain.predicates if p.hidden and p.name not in covered)
 
 
 def _reset(env: Environment, task: str, lv: Level, seed: int) -> tuple[Observation, str, dict]:

@@ -20,7 +20,12 @@ def _solver(planner: FastDownward):
 
 @pytest.mark.parametrize("scene", ["tabletop", "realworld"])
 def test_builtin_scenes_conform(scene: str, planner) -> None:
-    check_env(make(scene), _solver(planner))
+    notes = check_env(make(scene), _solver(planner))
+    # the tabletop names no drawer contents among any task's essentials: a note says that
+    # its hidden in_drawer/empty are seen at every level (the realworld hides them)
+    never = sorted(n.split("'")[1] for n in notes)
+    assert never == (["empty", "in_drawer"] if scene == "tabletop" else [])
+    assert all("never hidden" in n and "essentials" in n for n in notes)
 
 
 class Leaky(SymbolicEnv):
