@@ -318,10 +318,10 @@ def from_settings(
     """Build writer, scorer, feedback and probe-goal chooser from
     :class:`nesyro.config.Settings` (one cassette, one budget, one usage log). The offline
     writer's mistakes are ``settings.run.faults`` unless ``fault_rate`` says otherwise."""
-    if fault_rate is None:
-        fault_rate = settings.run.faults
     import os
 
+    if fault_rate is None:
+        fault_rate = settings.run.faults
     llm_s, csc_s, run_s = settings.llm, settings.csc, settings.run
     cassette = make_cassette(llm_s.record, llm_s.replay)
     usage = UsageLog()

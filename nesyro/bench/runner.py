@@ -63,7 +63,7 @@ class SweepConfig:
     (tests point it at fake agents).
     """
 
-    settings: Settings = field(default_factory=lambda: _settings())
+    settings: Settings = field(default_factory=lambda: _settings())  # the CLI defaults
     planner_timeout: float = 30.0
     factory: str = "nesyro.bench.runner:NesyroWorkbench"
 
