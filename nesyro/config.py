@@ -244,7 +244,8 @@ def _describe(
         elif err["type"] not in ("value_error", "missing") and "input" in err:
             msg += f" (got {err['input']!r})"
         where = _loc(tuple(err["loc"]))
-        where = flags.get(where, where)
+        if where in flags:  # given on the command line: its flag, and the setting it sets
+            where = f"{flags[where]} ({where})"
         parts.append(msg if where == "config" else f"{where}: {msg}")
     return ConfigError(f"{source}: " + "; ".join(parts))
 

@@ -136,7 +136,7 @@ def test_calibrate_writes_epsilon_and_lambda_and_says_when_alpha_cannot_be_met(
 @pytest.mark.parametrize(
     ("args", "needle"),
     [(("--csc-rule", "vibes"), "unknown CSC rule"),
-     (("--alpha", "2"), "--alpha: alpha must be in")],
+     (("--alpha", "2"), "--alpha (run.alpha): alpha must be in")],
 )
 def test_bad_csc_rule_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> None:
     res = run("run", *args)
@@ -351,3 +351,18 @@ def test_one_settings_file_drives_bench_like_run(tmp_path: Path) -> None:
         assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
         assert f"{cfg}: run.lc: unknown LC mode 'sloppy'" in res.stderr
     assert not (tmp_path / "r.db").exists()
+
+
+def test_the_cli_is_a_thin_shell_over_its_commands() -> None:
+    """cli.py names the commands; each lives in nesyro/commands/, and none grows into a wiring
+    function (issue 25: cli.py ≤ 400 lines, no function over 60)."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "nesyro"
+    assert len((root / "cli.py").read_text(encoding="utf-8").splitlines()) <= 400
+    long = []
+    for path in [root / "cli.py", *sorted((root / "commands").glob("*.py"))]:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.FunctionDef) and node.end_lineno - node.lineno + 1 > 60:
+                long.append(f"{path.name}:{node.name}")
+    assert not long, long

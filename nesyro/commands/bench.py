@@ -31,47 +31,52 @@ from nesyro.commands.common import out as stdout  # report_cmd has an option nam
 __all__ = ["bench_cmd", "report_cmd"]
 
 
+Methods = Annotated[
+    str, typer.Option(help=f"comma-separated method ids ({method_ids()}), or 'all'")
+]
+Levels = Annotated[
+    str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")
+]
+Trials = Annotated[int, typer.Option(help="seeds per cell: 0 .. trials-1")]
+Seeds = Annotated[
+    str | None,
+    typer.Option(
+        help="the seeds to run instead, e.g. 1000-1039 or 0-4,7 (overrides --trials); the "
+        "README's tables use 0..9, calibration used seeds from 1000 on"
+    ),
+]
+Db = Annotated[str, typer.Option(help="SQLite results file (resumed if it exists)")]
+Executor = Annotated[str, typer.Option(help="pool (local processes), ray or serial")]
+Address = Annotated[str | None, typer.Option(help="Ray cluster address to join (ray executor)")]
+Workers = Annotated[int | None, typer.Option(help="worker processes (default: one per core)")]
+Tasks = Annotated[
+    str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
+]
+RetryErrors = Annotated[
+    bool, typer.Option("--retry-errors", help="run stored error episodes again")
+]
+
+
 def bench_cmd(
     env: Env = "tabletop",
-    methods: Annotated[
-        str,
-        typer.Option(help=f"comma-separated method ids ({method_ids()}), or 'all'"),
-    ] = "all",
-    levels: Annotated[
-        str, typer.Option(help="comma-separated: high, low, stochastic, complete; or 'all'")
-    ] = "all",
-    trials: Annotated[int, typer.Option(help="seeds per cell: 0 .. trials-1")] = 10,
-    seeds: Annotated[
-        str | None,
-        typer.Option(
-            help="the seeds to run instead, e.g. 1000-1039 or 0-4,7 (overrides --trials); the "
-            "README's tables use 0..9, calibration used seeds from 1000 on"
-        ),
-    ] = None,
-    db: Annotated[str, typer.Option(help="SQLite results file (resumed if it exists)")] = (
-        "results.sqlite"
-    ),
-    executor: Annotated[str, typer.Option(help="pool (local processes), ray or serial")] = "pool",
-    address: Annotated[
-        str | None, typer.Option(help="Ray cluster address to join (ray executor)")
-    ] = None,
-    workers: Annotated[
-        int | None, typer.Option(help="worker processes (default: one per core)")
-    ] = None,
+    methods: Methods = "all",
+    levels: Levels = "all",
+    trials: Trials = 10,
+    seeds: Seeds = None,
+    db: Db = "results.sqlite",
+    executor: Executor = "pool",
+    address: Address = None,
+    workers: Workers = None,
     no_csc: NoCSC = False,
     csc_model: CSCModel = None,
     faults: Faults = None,
-    tasks: Annotated[
-        str | None, typer.Option(help="comma-separated task ids (default: all of the env's)")
-    ] = None,
+    tasks: Tasks = None,
     noise: Noise = 0.0,
     lc: LC = None,
     csc_rule: CSCRule = None,
     alpha: Alpha = None,
     config: Config = None,
-    retry_errors: Annotated[
-        bool, typer.Option("--retry-errors", help="run stored error episodes again")
-    ] = False,
+    retry_errors: RetryErrors = False,
 ) -> None:
     """Run a resumable sweep: every method on the same seeded episodes, stored in SQLite."""
     from nesyro.bench.runner import run_sweep

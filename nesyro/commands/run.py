@@ -171,10 +171,10 @@ def _episode(
             task = "longhorizon-die" if "longhorizon-die" in ids else ids[0]
         Level.parse(level)
         environment.reset(seed, {"level": level, **({"task": task} if task else {})})
+        if video or frames:
+            environment = RecordEpisodes(environment, video=video, frames_dir=frames)
     except (ValueError, RuntimeError) as e:
         fail(first_line(e))
-    if video or frames:
-        environment = RecordEpisodes(environment, video=video, frames_dir=frames)
     return environment, task
 
 

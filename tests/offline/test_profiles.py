@@ -113,7 +113,8 @@ def test_bench_refuses_a_bad_profile_in_one_line(tmp_path: Path) -> None:
     assert res.exit_code == 2
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert lines == [
-        "error: unknown fault profile 'x'; choose none, mild, llm, llm-v1 or a rate in [0, 1]"
+        "error: command line: --faults (run.faults): unknown fault profile 'x'; choose none, "
+        "mild, llm, llm-v1 or a rate in [0, 1]"
     ]
 
 
