@@ -140,7 +140,8 @@ class Wiring:
         if not self.uses_csc(method):
             return self.writer(0).name, None
         scorer = self.backends(need_csc=True).scorer
-        return self.writer(0, True).name, getattr(scorer, "name", type(scorer).__name__)
+        assert scorer is not None  # uses_csc: the settings name a model
+        return self.writer(0, True).name, scorer.name
 
     def agent(
         self, method: str, env: str, seed: int, *, on_event: Event | None = None,

@@ -130,6 +130,11 @@ class CommonSenseConfidence:
     ) -> None:
         if method not in METHODS:
             raise ValueError(f"unknown CSC method {method!r}; methods are: {', '.join(METHODS)}")
+        if scorer is not None and not isinstance(scorer, Scorer):  # None: prompts only
+            raise TypeError(
+                f"{type(scorer).__name__} is not a CSC scorer: it needs a name and "
+                "score(prefix, continuation) -> TokenScores (nesyro.llm.scoring.Scorer)"
+            )
         self.method = method
         self.demos_per_outcome = demos_per_outcome
         self._memo: dict[tuple[str, str], CSCResult] = {}
@@ -141,7 +146,7 @@ class CommonSenseConfidence:
 
     @property
     def name(self) -> str:
-        return getattr(self.scorer, "name", type(self.scorer).__name__)
+        return self.scorer.name  # the Scorer protocol names it
 
     def demonstrations(
         self, domain: Domain, objects: Sequence[Obj], belief: Belief, calls: Sequence[SkillCall]

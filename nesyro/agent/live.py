@@ -119,7 +119,7 @@ class LivePrinter:
         # shows both numbers where it holds a call back)
         name = v.threshold_name
         ok = f"[green]≥ {name} ✓[/]" if v.passed else f"[red]< {name} ✗[/]"
-        by = getattr(v, "decided_by", None)
+        by = v.decided_by
         if by == "csc":
             ok += " [magenta](CSC decided: LC alone would pass it)[/]"
         self._print(

@@ -185,3 +185,12 @@ def test_the_verdict_prompt_names_the_environments_own_harms() -> None:
     assert "drawer" not in text and "when common sense is ignored. A careful" in text
     own = CommonSenseConfidence(None, DemoRetriever([], common_sense="dropping glass"))  # type: ignore[arg-type]
     assert "ignored: dropping glass. A careful" in own.verdict_prefix(objs, "g")
+
+
+def test_a_scorer_without_a_name_is_refused_in_one_line() -> None:
+    class Nameless:
+        def score(self, prefix: str, continuation: str) -> TokenScores:
+            return TokenScores((continuation,), (-0.1,))
+
+    with pytest.raises(TypeError, match="Nameless is not a CSC scorer: it needs a name"):
+        CommonSenseConfidence(Nameless())  # type: ignore[arg-type]
