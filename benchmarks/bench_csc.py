@@ -9,7 +9,12 @@ through ``CommonSenseConfidence.judge`` with each CSC method — ``perplexity`` 
 and ``verdict`` (the contrastive one) — cold (nothing cached) and warm (the pass's shared prefix
 cached), and checks that cold and warm give the same CSC.
 
-Run: python benchmarks/bench_csc.py [--repeats 5] [--threads N] [--only-validation]
+A third table (``--chunks``) measures what bounds a warm call: ms per token of a prefill of 1,
+16, 64 and 256 tokens, and whether a question decoded on top of a cached part of itself (split
+into other chunks) gives the same logits as decoded whole — the condition for reusing a cached
+stem across calls without changing a score.
+
+Run: python benchmarks/bench_csc.py [--repeats 5] [--threads N] [--only-validation] [--chunks]
 Needs the CSC extra: pip install "nesyro[csc]". The machine's load average is
 printed too, since other processes competing for the cores skew the figures.
 """
@@ -17,6 +22,7 @@ printed too, since other processes competing for the cores skew the figures.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import statistics
 import sys
@@ -86,10 +92,15 @@ def main() -> int:
     parser.add_argument(
         "--only-validation", action="store_true", help="only the validation-call table"
     )
+    parser.add_argument(
+        "--chunks", action="store_true", help="only the per-token and chunking table"
+    )
     args = parser.parse_args()
     console = Console()
     if args.only_validation:
         return validation_table(console, args.threads, args.repeats)
+    if args.chunks:
+        return chunk_table(console, args.threads, args.repeats)
 
     load_before = os.getloadavg()[0]
     t0 = time.perf_counter()
@@ -208,6 +219,59 @@ def validation_table(console: Console, threads: int | None, repeats: int) -> int
                       f"{diff:.2g}")
     console.print(table)
     console.print(f"load average: {os.getloadavg()[0]:.2f} (other jobs on the cores skew these)")
+    scorer.close()
+    return 0
+
+
+def chunk_table(console: Console, threads: int | None, repeats: int) -> int:
+    """Per-token prefill cost, and the largest logit difference between a question decoded in
+    one chunk and the same question decoded in others over the same cached prefix."""
+    import numpy as np
+
+    try:
+        scorer = LlamaCppScorer(n_threads=threads)
+    except ScorerUnavailable as exc:
+        console.print(f"[red]CSC scorer unavailable:[/red] {exc}")
+        return 1
+    prefix = scorer._tokenize_prefix(CONTEXT)
+    filler = (prefix * 8)[1:]
+    cost = Table(title=f"prefill cost ({scorer.name}, {scorer_threads(threads)} threads)")
+    for col in ("tokens", "ms (best of repeats)", "ms per token"):
+        cost.add_column(col, justify="right")
+    for n in (1, 16, 64, 256):
+        best = math.inf
+        for _ in range(repeats):
+            scorer.reset()
+            scorer._decode(prefix[:1], output_from=len(filler) + 1)
+            t = time.perf_counter()
+            scorer._decode(filler[:n], output_from=n)  # the last row's logits, as a verdict
+            best = min(best, time.perf_counter() - t)
+        cost.add_row(str(n), f"{1000 * best:.1f}", f"{1000 * best / n:.2f}")
+    console.print(cost)
+    stem = scorer.tokenize(
+        "before: not drawer_open(drawer_top), hand_empty(), lit(), locked(drawer_top); "
+        "action: open_drawer(drawer_top); success:"
+    )
+
+    def last_logits(cuts: list[int]) -> np.ndarray:
+        scorer.reset()
+        scorer._decode(prefix, output_from=len(prefix) - 1)
+        out, start = None, 0
+        for end in [*cuts, len(stem)]:
+            out = scorer._decode(stem[start:end], output_from=len(prefix) + len(stem) - 1)
+            start = end
+        assert out is not None
+        return out[-1]
+
+    whole = last_logits([])
+    split = Table(title=f"a {len(stem)}-token question decoded in chunks vs whole")
+    for col in ("chunks", "max |Δ logit|"):
+        split.add_column(col, justify="right")
+    for cuts in ([1], [5, 20], [10], [len(stem) // 2], [len(stem) - 1]):
+        sizes = [b - a for a, b in zip([0, *cuts], [*cuts, len(stem)], strict=True)]
+        diff = float(np.max(np.abs(last_logits(cuts) - whole)))
+        split.add_row(" + ".join(map(str, sizes)), f"{diff:.3g}")
+    console.print(split)
     scorer.close()
     return 0
 
