@@ -148,9 +148,11 @@ class RunSettings(_Section):
     @field_validator("faults", mode="before")
     @classmethod
     def _faults(cls, v: Any) -> str:
-        from nesyro.offline.profiles import parse_faults
+        from nesyro.offline.profiles import FaultProfile, parse_faults
 
-        parse_faults(v)  # a bad profile name or rate: its one-line error
+        parsed = parse_faults(v)  # a bad profile name or rate: its one-line error
+        if isinstance(parsed, FaultProfile) and not isinstance(v, str):
+            return parsed.name  # a profile object given in Python: its name
         return str(v)
 
 
