@@ -82,6 +82,8 @@ class LivePrinter:
         if not t.task:
             self._print("no task given: the episode runs on the writer's T_spec, not judged")
         eps = "-" if t.epsilon is None else f"{t.epsilon:.3f}"
+        if t.csc_model and t.epsilon == 0:
+            eps += " (CSC can refuse nothing, so it is not asked)"
         hidden = ", ".join(plain(h) for h in d.get("hidden") or ()) or "none"
         self._print(
             _t(f"writer: {t.writer} · CSC model: {t.csc_model or '-'} · ε = {eps} · "),
