@@ -10,11 +10,12 @@ log(wall time) over log(objects) from the smallest to the largest world (1.0 is 
 and the checks of issue 24 that these figures decide. ``--plot`` writes cost against objects on
 log scales; ``--json`` prints everything as JSON instead of tables.
 
-``--check`` runs every episode of NeSyRo again with LC's pruning and verdict memo switched off
+``--check`` runs every episode of NeSyRo again with LC's pruning, verdict memo and shortcut off
 and compares each validated call's LC verdict (status and value) between the two runs.
 
     python benchmarks/bench_scale.py [--sizes 17,30,100,140,300] [--seeds 0-1] [--levels high]
-        [--no-csc] [--no-prune] [--no-memo] [--check] [--plot scale.png] [--json]
+        [--no-csc] [--no-prune] [--no-memo] [--no-shortcut] [--check] [--plot scale.png]
+        [--json]
 
 Prompt tokens are counted by the CSC model's tokenizer (Gemma 3) when CSC is on, else
 estimated as words and punctuation marks. Progress goes to stderr.
@@ -283,6 +284,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--no-csc", action="store_true", help="NeSyRo without its CSC model")
     ap.add_argument("--no-prune", action="store_true", help="LC plans over the whole world")
     ap.add_argument("--no-memo", action="store_true", help="LC keeps no verdicts")
+    ap.add_argument("--no-shortcut", action="store_true",
+                    help="LC asks the planner even where the call itself reaches the goal")
     ap.add_argument("--check", action="store_true",
                     help="rerun NeSyRo with pruning and memo off and compare LC verdicts")
     ap.add_argument("--plot", type=Path, help="write the cost plot here (PNG)")
@@ -291,7 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     produced_by = commit()  # before the run: what a later edit of the tree cannot change
     sizes = [int(x) for x in args.sizes.split(",")]
     seeds, levels, tasks = parse_seeds(args.seeds), args.levels.split(","), args.tasks.split(",")
-    config = NeSyRoConfig(lc_prune=not args.no_prune, lc_memo=not args.no_memo)
+    config = NeSyRoConfig(lc_prune=not args.no_prune, lc_memo=not args.no_memo,
+                          lc_shortcut=not args.no_shortcut)
     csc = None if args.no_csc else default_csc("household-scale:17")
     count = estimate_tokens if csc is None else (lambda s: len(csc.scorer.tokenize(s)))
     episodes: list[Episode] = []
@@ -309,6 +313,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     result: dict[str, Any] = {
         "commit": produced_by, "sizes": sizes, "seeds": seeds, "levels": levels, "tasks": tasks,
         "csc": csc is not None, "lc_prune": config.lc_prune, "lc_memo": config.lc_memo,
+        "lc_shortcut": config.lc_shortcut,
         "token_count": "gemma3 tokenizer" if csc is not None else "words and punctuation",
         "rows": rows,
         "slope": {"nesyro": slope(rows, "nesyro"), "cap": slope(rows, "cap")},
@@ -320,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         ],
     }
     if args.check:
-        off = replace(config, lc_prune=False, lc_memo=False)
+        off = replace(config, lc_prune=False, lc_memo=False, lc_shortcut=False)
         same = compared = 0
         for e in [e for e in episodes if e.method == "nesyro"]:
             again = run_episode("nesyro", e.size, e.task, e.level, e.seed, csc=csc, count=count,

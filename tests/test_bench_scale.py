@@ -25,8 +25,9 @@ def _load() -> ModuleType:
 def test_two_sizes_side_by_side_with_the_verdict_check(tmp_path: Path, capsys) -> None:
     bench = _load()
     plot = tmp_path / "scale.png"
+    # --no-shortcut: every LC question goes to the planner, so its columns are filled
     argv = ["--sizes", "17,45", "--seeds", "1000", "--tasks", "interaction-one,relocation-trash",
-            "--no-csc", "--check", "--plot", str(plot), "--json"]
+            "--no-csc", "--no-shortcut", "--check", "--plot", str(plot), "--json"]
     assert bench.main(argv) == 0
     data = json.loads(capsys.readouterr().out)
     assert [r["objects"] for r in data["rows"]] == [17, 45]

@@ -54,6 +54,9 @@ class NeSyRoConfig:
     #: LC's verdicts are kept per episode, keyed by the call, the belief, the goal and the
     #: policy's rest, so a repair round that asks again does not rebuild the PDDL.
     lc_memo: bool = True
+    #: LC answers "grounded" without the planner where the call itself leaves the goal known
+    #: to hold (the empty plan): the same verdict, a planner call fewer.
+    lc_shortcut: bool = True
 
     def __post_init__(self) -> None:
         check_csc_rule(self.csc_rule)

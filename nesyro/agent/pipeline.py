@@ -518,7 +518,7 @@ class NeSyRo:
         lc = logic_confidence(
             run.env.domain, run.objects, belief, call, goal, self.planner, rest,
             mode=self.config.lc, cache=run.lc_cache, seed=run.trace.seed,
-            prune=self.config.lc_prune,
+            prune=self.config.lc_prune, shortcut=self.config.lc_shortcut,
         )
         if self.config.lc_memo and lc.status not in ("timeout", "error"):
             run.lc_verdicts[key] = lc

@@ -113,13 +113,16 @@ def logic_confidence(
     bound: int | None = None,
     samples: int | None = None,
     prune: bool = False,
+    shortcut: bool = False,
 ) -> LCResult:
     """LC of ``call`` from ``belief`` in ``mode``; ``rest`` (the policy's later calls) lets an
     unreachable goal be explained by the unknown atoms the policy would still need (and, for
     ``probabilistic``, says which unknown atoms the goal's route depends on). ``cache``,
     ``seed``, ``bound`` and ``samples`` are read by ``probabilistic`` only. ``prune``: plan
     over the objects the question can touch first (:mod:`nesyro.symbolic.relevance`; the
-    binary modes' verdicts are the same either way, only faster at scale)."""
+    binary modes' verdicts are the same either way, only faster at scale). ``shortcut``: where
+    the call itself leaves every goal item known to hold, the binary modes answer "grounded"
+    without the planner (the empty plan; the same verdict, one planner call fewer)."""
     check_lc(mode)
     t0 = time.perf_counter()
     try:
@@ -147,7 +150,8 @@ def logic_confidence(
             domain = without_hazards(domain)
             ground = domain.ground(call.skill, call.args, objects)
         result = _binary_lc(
-            domain, objects, belief, call, ground, goal, planner, rest, t0, prune=prune
+            domain, objects, belief, call, ground, goal, planner, rest, t0, prune=prune,
+            shortcut=shortcut,
         )
     except DomainError as e:
         # The call grounded, so the fault is in what LC built from the domain or the goal (a
@@ -174,6 +178,7 @@ def _binary_lc(
     t0: float,
     *,
     prune: bool = False,
+    shortcut: bool = False,
 ) -> LCResult:
     required = (*ground.pre, *ground.safety)
     unknown = tuple(sorted({lt.atom for lt in required if belief.value(lt.atom) is Truth.UNKNOWN}))
@@ -220,6 +225,9 @@ def _binary_lc(
             f"{call}: the goal depends on {', '.join(map(str, blocked))}, which is not known",
             seconds=time.perf_counter() - t0,
         )
+    if shortcut and all(_known_to_hold(after, g) for g in goal):
+        # the call itself reaches the goal: the empty plan is a plan, no planner needed
+        return LCResult(1, "grounded", seconds=time.perf_counter() - t0)
     if prune:
         answer = solve_relevant(planner, domain, objects, after, goal, (call, *rest))
         res, calls = answer.result, answer.planner_calls
@@ -247,6 +255,17 @@ def _binary_lc(
         None, status, feedback=f"{call}: planner {res.describe()}", planner_calls=calls,
         seconds=secs,
     )
+
+
+def _known_to_hold(belief: Belief, item: GoalItem) -> bool:
+    """Whether ``belief`` already satisfies the goal item as the planner's goal formula reads
+    it: a literal known to hold, an atom whose value is known; a counted or ordered item is
+    left to the planner."""
+    if isinstance(item, GLit):
+        return belief.knows(item)
+    if isinstance(item, Know):
+        return belief.value(item.atom) is not Truth.UNKNOWN
+    return False
 
 
 def spec_goal(domain: Domain, spec: TaskSpec) -> tuple[GoalItem, ...]:

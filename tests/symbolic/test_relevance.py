@@ -134,7 +134,7 @@ def test_a_pruned_plan_is_a_plan_of_the_whole_world(planner: FastDownward):
         b = progress(env.domain, env.objects, b, [call])
 
 
-def test_lc_verdicts_are_the_same_with_and_without_pruning_and_memo():
+def test_lc_verdicts_are_the_same_with_and_without_pruning_memo_and_shortcut():
     def verdicts(config: NeSyRoConfig, task: str, seed: int) -> list[tuple[str, str, object]]:
         planner = FastDownward(timeout_s=60)
         agent = make_agent("nesyro-no-csc", writer=default_writer(planner, "llm", seed),
@@ -147,7 +147,8 @@ def test_lc_verdicts_are_the_same_with_and_without_pruning_and_memo():
     for task in ("relocation-tomatoes", "interaction-two", "longhorizon-die"):
         for seed in (1001, 1002):
             on = verdicts(NeSyRoConfig(lc_prune=True, lc_memo=True), task, seed)
-            off = verdicts(NeSyRoConfig(lc_prune=False, lc_memo=False), task, seed)
+            off = verdicts(NeSyRoConfig(lc_prune=False, lc_memo=False, lc_shortcut=False),
+                           task, seed)
             assert on == off, (task, seed)
             compared += len(on)
     assert compared >= 10
