@@ -77,7 +77,9 @@ def test_episode_figures(report: dict[str, Any]) -> None:
         assert 0 <= e["oracle_min"] <= e["oracle_fd_plan_min"]
         assert e["oracle_equivalent_plans"] >= 1
         assert e["oracle_plan"]
-        assert e["calls"]["llm"] >= 1 and e["calls"]["planner"] >= 1
+        assert e["calls"]["llm"] >= 1 and e["calls"]["planner"] >= 0
+    # LC plans somewhere (an episode whose every call reaches its goal itself needs no plan)
+    assert any(e["calls"]["planner"] >= 1 for e in report["episodes"])
     # the first episode is relocation-tomatoes at High: two of three tomato identities hidden
     first = report["episodes"][0]
     assert first["task"] == "relocation-tomatoes"
