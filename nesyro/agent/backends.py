@@ -147,10 +147,13 @@ def make_writer(
     cot: bool = False,
     fault_rate: float | str | FaultProfile = 0.0,
     seed: int = 0,
+    llm: LLM | None = None,
 ) -> CodeWriter:
     """The code writer for ``spec`` (see the module). ``fault_rate``: the offline writer's
     mistakes — a rate in [0, 1] (the original five kinds on first writes), or a profile or
-    its name (``none``, ``mild``, ``llm``; see :mod:`nesyro.offline.profiles`)."""
+    its name (``none``, ``mild``, ``llm``; see :mod:`nesyro.offline.profiles`). ``llm``: a
+    model writer's chat backend, built by the caller (who shares it with the feedback);
+    otherwise one is made from the endpoint arguments."""
     kind, name = parse_spec(spec, model)
     if kind == "offline":
         from nesyro.offline.faults import FaultInjector
@@ -168,19 +171,19 @@ def make_writer(
         return BudgetedWriter(writer, budget) if budget is not None else writer
     if kind not in ("openai", "openai-compatible"):
         raise ValueError(f"unknown writer {spec!r}; writers are: {', '.join(WRITERS)}")
-    cassette = cassette or make_cassette(record, replay)
-    llm = make_llm(
-        spec,
-        base_url=base_url,
-        model=name,
-        api_key=api_key,
-        timeout_s=timeout_s,
-        max_retries=max_retries,
-        temperature=temperature,
-        cassette=cassette,
-        usage=usage,
-        budget=budget,
-    )
+    if llm is None:
+        llm = make_llm(
+            spec,
+            base_url=base_url,
+            model=name,
+            api_key=api_key,
+            timeout_s=timeout_s,
+            max_retries=max_retries,
+            temperature=temperature,
+            cassette=cassette or make_cassette(record, replay),
+            usage=usage,
+            budget=budget,
+        )
     return OpenAIWriter(
         name or "",
         max_tokens=max_tokens,
@@ -342,17 +345,11 @@ def from_settings(
             usage=usage,
             budget=budget,
         )
-        writer: CodeWriter = OpenAIWriter(
-            model or "",
-            max_tokens=llm_s.max_tokens,
-            llm=llm,
-            max_spec_retries=llm_s.max_spec_retries,
-            cot=llm_s.cot,
-        )
-    else:
-        writer = make_writer(
-            "offline", planner=planner, budget=budget, fault_rate=fault_rate, seed=seed
-        )
+    writer = make_writer(
+        llm_s.writer, model=llm_s.model, llm=llm, planner=planner, budget=budget,
+        max_tokens=llm_s.max_tokens, max_spec_retries=llm_s.max_spec_retries, cot=llm_s.cot,
+        fault_rate=fault_rate, seed=seed,
+    )
     scorer = None
     if need_csc:
         scorer = make_scorer(

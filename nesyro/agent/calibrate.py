@@ -67,7 +67,6 @@ CALIBRATION_SEED_BASE = 200_000
 RISK_SEED_BASE = CALIBRATION_SEED_BASE + 50_000
 
 
-
 def check_csc_rule(rule: str) -> str:
     """``rule`` if it is a CSC rule, else the one-line error every entry point gives."""
     if rule not in CSC_RULES:
@@ -80,6 +79,7 @@ def check_alpha(alpha: float | None) -> float | None:
     if alpha is not None and not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must be in (0, 1), got {alpha}")
     return alpha
+
 
 @dataclass(frozen=True)
 class RiskCalibration:

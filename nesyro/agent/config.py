@@ -11,8 +11,7 @@ from dataclasses import dataclass
 from nesyro.agent.calibrate import DEFAULT_CSC_RULE, check_alpha, check_csc_rule
 from nesyro.agent.validation import check_lc
 
-__all__ = ["NeSyRoConfig", "check_alpha", "check_csc_rule", "check_lc"]
-
+__all__ = ["NeSyRoConfig"]
 
 
 @dataclass(frozen=True)
